@@ -307,34 +307,66 @@ TEST(CohesiveElement, CompressionDoesNotDamageAndFailedFacesUnderCompressionCarr
   EXPECT_NEAR(c.local_traction()[0], p.kn * dn, 1e-9 * std::abs(p.kn * dn));
   for (int k = 0; k < 6; ++k) EXPECT_FALSE(c.e.state[k].initiated);
   EXPECT_EQ(c.e.fracture_dissipation(), 0.0);
-  // at t_n = -20 MPa: shear to full failure, then keep sliding
+  // at t_n = -20 MPa: shear into softening; the damaged part slides on the residual friction
+  // of Eq. 7, t_s = (1 - D) k_s delta_s + D tan(phi_f) |t_n|
   OneCIE s(6, p);
   const double dn2 = -20e6 / p.kn;
-  const double ds_fail = 2 * 2 * p.GIIc / (p.c + 20e6 * p.tan_phi_i);  // well past delta_f
+  const double ds_fail = 2 * 2 * p.GIIc / (p.c + 20e6 * p.tan_phi_i);  // past delta_f
   const int n = 2000;
   for (int k = 1; k <= n; ++k) {
-    const auto x = s.positions(Vector3d(dn2, 0.5 * ds_fail * k / n + (k > n / 2 ? 2.0 * ds_fail * (k - n / 2) / n : 0.0), 0));
+    const auto x = s.positions(Vector3d(dn2, 0.4 * ds_fail * k / n, 0));
     s.e.update(x.data(), 0.0);
   }
+  const double D = s.e.state[0].D;
+  ASSERT_GT(D, 0.3);
+  ASSERT_LT(D, 0.99);
   const Vector3d t = s.local_traction();
   const double friction = -t[0] * p.tan_phi_f;
-  std::printf("[ measured ] element shear failure at t_n = -20 MPa: t_s / (-t_n tan phi_f) - 1 = %.1e, E_f = %.3f J/m^2\n",
-              t[1] / friction - 1, s.e.friction_dissipation() / s.A);
-  for (int k = 0; k < 6; ++k) EXPECT_EQ(s.e.state[k].D, 1.0);
-  EXPECT_NEAR(t[0], -20e6, 1e-6 * 20e6) << "compression carried by the failed CIE";
-  EXPECT_NEAR(t[1] / friction, 1.0, 1e-9) << "residual friction, Eq. 7";
+  const double expect = (1 - D) * p.ks * 0.4 * ds_fail + D * friction;
+  std::printf("[ measured ] element softening at t_n = -20 MPa, D = %.3f: t_s / ((1-D) k_s d_s + D tan(phi_f)|t_n|) - 1 = %.1e\n",
+              D, t[1] / expect - 1);
+  EXPECT_NEAR(t[0], -20e6, 1e-6 * 20e6) << "compression is never damaged";
+  EXPECT_NEAR(t[1] / expect, 1.0, 1e-9) << "residual friction, Eq. 7, on the damaged part";
   EXPECT_GT(s.e.friction_dissipation(), 0.0);
-  EXPECT_FALSE(s.e.broken[0]) << "closed: not removed, acts as the contact of its faces";
-  // open it: removed, faces free, no stored energy left
-  const double Ed = s.e.fracture_dissipation();
-  for (int k = 1; k <= 10; ++k) {
-    const auto x = s.positions(Vector3d(dn2 + (1e-6 - dn2) * k / 10, 2.5 * ds_fail, 0));
+  EXPECT_FALSE(s.e.broken[0]);
+  // shear on to D = 1: removed although closed (the contact takes over); the energy still
+  // stored (compressive penalty) is booked into E_d, nothing is left in the CIE
+  double stored = 0.0, Ed_before = 0.0;
+  for (int k = 1; k <= n && !s.e.broken[0]; ++k) {
+    stored = s.e.stored_energy();
+    Ed_before = s.e.fracture_dissipation();
+    const auto x = s.positions(Vector3d(dn2, (0.4 + 0.6 * k / n) * ds_fail, 0));
     s.e.update(x.data(), 0.0);
   }
-  EXPECT_TRUE(s.e.broken[0]);
+  EXPECT_TRUE(s.e.broken[0]) << "failed under compression: removed";
   EXPECT_EQ(s.e.free_face[0] + s.e.free_face[1], 2);
   EXPECT_EQ(s.e.stored_energy(), 0.0);
-  EXPECT_NEAR(s.e.fracture_dissipation(), Ed, 1e-9 * Ed) << "no energy jump at removal";
+  const double compression = 0.5 * p.kn * dn2 * dn2 * s.A;
+  EXPECT_GT(s.e.fracture_dissipation() - Ed_before, 0.99 * compression) << "the compressive energy at removal goes to E_d";
+  EXPECT_LT(s.e.fracture_dissipation() - Ed_before, 2.0 * stored) << "the last step adds the stored energy and its own small release";
+  for (int k = 0; k < 3 * s.nfn; ++k) EXPECT_EQ(s.e.point_force[k], 0.0);
+}
+
+TEST(CohesiveElement, SoftenedOnceTheMeanDamageReachesOneHalf) {
+  // Mode I: D = delta_f (delta - delta_0) / (delta (delta_f - delta_0)) = 1/2 at
+  // delta = 2 delta_f delta_0 / (delta_f + delta_0); the flag tells the contact that the CIE no
+  // longer holds its neighbours together.
+  const coh::Params p = material();
+  const double d0 = p.ft / p.kn, df = 2 * p.GIc / p.ft, dh = 2 * df * d0 / (df + d0);
+  for (int nfn : {3, 6}) {
+    OneCIE c(nfn, p);
+    for (int k = 1; k <= 100; ++k) {
+      const auto x = c.positions(Vector3d(0.98 * dh * k / 100, 0, 0));
+      c.e.update(x.data(), 0.0);
+    }
+    EXPECT_EQ(c.e.softened[0], 0) << "mean D = " << c.e.state[0].D;
+    for (int k = 1; k <= 10; ++k) {
+      const auto x = c.positions(Vector3d((0.98 + 0.04 * k / 10) * dh, 0, 0));
+      c.e.update(x.data(), 0.0);
+    }
+    EXPECT_EQ(c.e.softened[0], 1);
+    EXPECT_FALSE(c.e.broken[0]);
+  }
 }
 
 TEST(CohesiveElement, BadInputIsRefusedNamingTheProblem) {

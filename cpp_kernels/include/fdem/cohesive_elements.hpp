@@ -33,14 +33,16 @@
 // t = t_n n + t_s1 s1 + t_s2 s2 gives the internal forces f_A = -w t, f_B = +w t (equal and
 // opposite). Tractions are nominal (per unit reference area).
 //
-// Removal rule. A CIE is removed when every point has D = 1 (cohesive::is_failed) AND is open
-// (delta_n >= 0). A fully damaged but closed point still carries the undamaged compressive
-// penalty and the residual friction of Eq. 7, i.e. it acts as the contact of its two faces; it
-// is handed over to the contact surface as soon as it opens. With this rule the energy stored
-// at removal is zero (open, D = 1: no traction, and the friction spring is unloaded since its
-// bound is 0 under tension); any rounding remainder is booked into E_d, so the balance stays
-// exact. At removal both faces are flagged free (free_face), the CIE's forces are zero from
-// then on and its update is skipped.
+// Removal rule. A CIE is removed when every point has D = 1 (cohesive::is_failed), open or
+// closed; its two faces then join the contact surface, which carries compression and friction
+// from then on (the residual friction of Eq. 7 acts while 0 < D < 1). Removing closed failed CIEs
+// too matters in crushing: a failed CIE under compression lets its faces slide by millimetres,
+// the node pairs of the small-sliding CIE no longer face each other, and the neighbours around its
+// vertices (joined through it for contact, contact_topology.hpp rule 3) interpenetrate unseen;
+// keeping such CIEs until they opened put energy jumps of 20 % of W into a crushing run. The
+// energy still stored at removal (compressive penalty and friction spring, sigma^2/(2 k) per
+// area: micro-joules) is booked into E_d, so the balance stays exact. At removal both faces are
+// flagged free (free_face), the CIE's forces are zero from then on and its update is skipped.
 //
 // Threads. update() runs over blocks of CIEs in parallel; each CIE writes its own point forces
 // [cie][k][3] (side B; side A gets minus); node forces are gathered per node in the fixed order
@@ -234,8 +236,14 @@ struct CohesiveElements {
 
   // --- State ----------------------------------------------------------------------------------
   std::vector<cohesive::State> state;   // [cie][k]
-  std::vector<std::uint8_t> broken;     // [cie] 1 = removed (full failure, open)
+  std::vector<std::uint8_t> broken;     // [cie] 1 = removed (full failure, every point D = 1)
   std::vector<std::uint8_t> free_face;  // [cie][side] 1 = the face is free contact surface
+  // [cie] 1 = softened: the mean damage of its points reached kSoftened (or it is removed). A
+  // softened CIE no longer holds its cells' neighbours together for the contact exclusion
+  // (contact_topology.hpp rule 3): its stiffness is mostly gone, so the cells around its vertices
+  // can move into each other and must see each other's contact from then on. Final.
+  std::vector<std::uint8_t> softened;
+  static constexpr double kSoftened = 0.5;
   std::vector<double> break_time;       // [cie] time of removal [s], -1 while in place
   std::vector<double> psi;              // [cie] stored elastic energy at the last update [J]
   std::vector<double> fracture_energy;  // [cie] cumulative fracture dissipation E_d [J]
@@ -347,6 +355,7 @@ struct CohesiveElements {
     state.assign(static_cast<std::size_t>(n_cie * nfn), cohesive::State{});
     broken.assign(static_cast<std::size_t>(n_cie), 0);
     free_face.assign(static_cast<std::size_t>(2 * n_cie), 0);
+    softened.assign(static_cast<std::size_t>(n_cie), 0);
     break_time.assign(static_cast<std::size_t>(n_cie), -1.0);
     psi.assign(static_cast<std::size_t>(n_cie), 0.0);
     fracture_energy.assign(static_cast<std::size_t>(n_cie), 0.0);
@@ -542,7 +551,7 @@ struct CohesiveElements {
     double* fB = &point_force[static_cast<std::size_t>(3 * c * NFN)];
     const double* w = &weight[static_cast<std::size_t>(c * NFN)];
     cohesive::State* st = &state[static_cast<std::size_t>(c * NFN)];
-    double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0;
+    double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0, dsum = 0.0;
     bool remove = true;
     Eigen::Vector3d n, s1, s2;
     if constexpr (NFN == 3)
@@ -558,19 +567,21 @@ struct CohesiveElements {
       e_psi += w[k] * r.psi;
       e_frac += w[k] * r.d_fracture;
       e_fric += w[k] * r.d_friction;
-      remove = remove && r.failed && dl[0] >= 0.0;
+      remove = remove && r.failed;
+      dsum += r.D;
     }
-    finish_cie(c, t, remove, e_psi, e_frac, e_fric);
+    finish_cie(c, t, remove, e_psi, e_frac, e_fric, dsum);
     return true;
   }
 
   // Removal and energy book-keeping of CIE c after its points' update.
-  void finish_cie(std::ptrdiff_t c, double t, bool remove, double e_psi, double e_frac, double e_fric) {
-    if (remove) {  // full failure, open: the faces join the contact surface
+  void finish_cie(std::ptrdiff_t c, double t, bool remove, double e_psi, double e_frac, double e_fric, double dsum = 0.0) {
+    if (dsum >= kSoftened * nfn || remove) softened[c] = 1;
+    if (remove) {  // full failure: the faces join the contact surface
       broken[c] = 1;
       free_face[2 * c] = free_face[2 * c + 1] = 1;
       break_time[c] = t;
-      e_frac += e_psi;  // zero up to rounding (see the removal rule); keeps the balance exact
+      e_frac += e_psi;  // the energy left at removal (see the removal rule); keeps the balance exact
       e_psi = 0.0;
       double* f = &point_force[static_cast<std::size_t>(3 * c * nfn)];
       for (int k = 0; k < 3 * nfn; ++k) f[k] = 0.0;
@@ -762,7 +773,7 @@ struct CohesiveElements {
         cohesive::State* st = &state[static_cast<std::size_t>(c * NFN)];
         const double* w = &weight[static_cast<std::size_t>(c * NFN)];
         double* fB = &point_force[static_cast<std::size_t>(3 * c * NFN)];
-        double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0;
+        double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0, dsum = 0.0;
         bool remove = true;
         for (int k = 0; k < NFN; ++k) {
           if ((fast_bits[k] >> b) & 1) {  // history and force written in stage 3
@@ -775,10 +786,11 @@ struct CohesiveElements {
             e_psi += w[k] * r.psi;
             e_frac += w[k] * r.d_fracture;
             e_fric += w[k] * r.d_friction;
-            remove = remove && r.failed && DL[k][0][b] >= 0.0;
+            remove = remove && r.failed;
+            dsum += r.D;  // fast-path points are virgin (D = 0)
           }
         }
-        finish_cie(c, t, remove, e_psi, e_frac, e_fric);
+        finish_cie(c, t, remove, e_psi, e_frac, e_fric, dsum);
       }
     }
     return bad == std::numeric_limits<std::ptrdiff_t>::max() ? -1 : bad;
