@@ -269,6 +269,14 @@ PYBIND11_MODULE(_kernels, m) {
             for (std::size_t k = 0; k < d.pairs().size(); ++k) { out.mutable_data()[2 * k] = d.pairs()[k].i; out.mutable_data()[2 * k + 1] = d.pairs()[k].j; }
             return out;
           }, "(n, 2) candidate pairs of contact elements (sub-tet 8c + k of cell c for 10-node cells)")
+      .def_property_readonly("element_nodes", [](const contact::ContactDriver& d) {
+            py::array_t<std::int32_t> out({py::ssize_t(d.topo.n_elems), py::ssize_t(4)});
+            std::copy(d.topo.elem_nodes.begin(), d.topo.elem_nodes.end(), out.mutable_data());
+            return out;
+          }, "(n_elements, 4) node ids of the contact elements (a copy)")
+      .def_property_readonly("active_elements", [](const contact::ContactDriver& d) {
+            return py::array_t<std::int32_t>(py::ssize_t(d.topo.active.size()), d.topo.active.data());
+          }, "ids of the contact elements that take part now (a copy)")
       .def("platen", [](const contact::ContactDriver& d, std::size_t k) {
             require(k < d.platens.size(), "no such platen");
             const contact::Platen& p = d.platens[k];

@@ -239,6 +239,26 @@ TEST(ContactTopology, VertexStarComponentsDecideEdgeNeighbours) {
   for (const auto& p : d.pairs()) got.insert({p.i, p.j});
   EXPECT_EQ(got, expect);
   EXPECT_EQ(expect.size(), 9u + 0u);  // 3 x 3 across the cut (the two removed-CIE pairs are among them)
+  // The same two CIEs softened instead of removed: the stars split in the same way, but the two
+  // face neighbours stay excluded (their CIE still carries compression); the new pairs appear
+  // within the softened-rebuild delay of the driver.
+  {
+    ContactDriver ds = cl.driver(1e6, 0.5);
+    std::vector<std::uint8_t> none(6, 0), soft(6, 0);
+    soft[static_cast<std::size_t>(cie_between[0])] = soft[static_cast<std::size_t>(cie_between[3])] = 1;
+    ds.update(cl.x.data(), v.data(), 1e-3, 0.0, none.data(), 6, none.data());
+    EXPECT_EQ(ds.pairs().size(), 0u);
+    for (int s = 0; s < 60; ++s) ds.update(cl.x.data(), v.data(), 1e-3, 0.0, none.data(), 6, soft.data());
+    std::set<std::pair<int, int>> got_s, expect_s;
+    for (const auto& p : ds.pairs()) got_s.insert({p.i, p.j});
+    for (const auto& pr : expect) {
+      bool face = false;
+      for (int k : {cie_between[0], cie_between[3]}) face = face || (std::min(ring[k][0], ring[k][1]) == pr.first && std::max(ring[k][0], ring[k][1]) == pr.second);
+      if (!face) expect_s.insert(pr);
+    }
+    EXPECT_EQ(got_s, expect_s);
+    EXPECT_EQ(expect_s.size(), 7u);
+  }
   // Shared node indices are always excluded: the same ring as one continuous body.
   Cloud cont = cl;
   for (int c = 0; c < 6; ++c)
@@ -410,4 +430,16 @@ TEST(ContactDriver, PlatenForceAndWork) {
   std::printf("[ measured ] platen pressed 0.3 into a fixed tet in %d steps: W/U - 1 = %.2e\n", n, W / U - 1);
   EXPECT_GT(U, 0.0);
   EXPECT_NEAR(W / U, 1.0, 1e-4);
+  // A tet without a free face (inside a body, all faces on CIEs) also takes part in the platen
+  // contact: the platen sees the penetrated part of the whole body, so the force and energy do
+  // not jump when a crack later frees one of its faces.
+  Cloud inner;
+  inner.add_tet(p, vid, 0, 0);
+  ContactDriver di = inner.driver(1e6, 0.05, 0.0);
+  di.add_platen(Eigen::Vector3d(0, 0, 0.999), Eigen::Vector3d(0, 0, -1), k);
+  di.set_platen_path(0, 1, tt, uu, Eigen::Vector3d(0, 0, vz));
+  EXPECT_EQ(di.topo.active.size(), 0u);
+  for (int s = 0; s <= n; ++s) di.update(inner.x.data(), v.data(), T / n, s * T / n, nullptr, 0);
+  EXPECT_NEAR(di.penalty_energy(), U, 1e-12 * U) << "the same platen energy as the surface tet";
+  EXPECT_NEAR(di.platens[0].normal_force, d.platens[0].normal_force, 1e-12 * std::abs(d.platens[0].normal_force));
 }

@@ -14,7 +14,7 @@
 //  2. Search, only when needed: some node of a participating element moved more than buffer/2
 //     since the last search, a platen moved more than buffer/2, or the topology changed. The
 //     tet-tet candidates are the pairs whose boxes, inflated by buffer/2, overlap (minus the
-//     excluded pairs); the tet-platen candidates are the elements with a node closer than
+//     excluded pairs); the tet-platen candidates are all elements (active or not) with a node closer than
 //     `buffer` to a platen. Friction springs are carried over to the new lists by pair key
 //     (match_pairs; platen pairs by (platen, element)); a pair that drops out releases its
 //     spring (booked as friction dissipation). The node -> force-slot table (CSR) is rebuilt.
@@ -157,13 +157,19 @@ class ContactDriver {
 
   /// The contact forces at positions x (x_n) with velocities v (v_{n-1/2}) for the step dt, at
   /// time t; removed = the CIEs' removal flags (n_cie of them; nullptr if there are no CIEs).
-  void update(const double* x, const double* v, double dt, double t, const std::uint8_t* removed, std::ptrdiff_t n_removed) {
+  void update(const double* x, const double* v, double dt, double t, const std::uint8_t* removed, std::ptrdiff_t n_removed,
+              const std::uint8_t* softened = nullptr) {
     using clock = std::chrono::steady_clock;
     const auto t0 = clock::now();
     bool search = dirty_;
     if (topo.n_cie > 0) {
       if (!removed) throw std::invalid_argument("contact: the topology has CIEs but no removal flags were given");
       if (topo.sync_removed(removed, n_removed) > 0) search = true;
+      // A softened CIE only lifts exclusions between cells that still touch with (almost) no
+      // overlap, so its new pairs may wait a few steps: rebuilding at every softening event made
+      // the search 60 % of a crushing run.
+      if (softened && topo.sync_softened(softened, n_removed) > 0) soft_pending_ = true;
+      if (soft_pending_ && updates_since_build_ >= kSoftenedRebuildEvery) search = true;
     }
     const std::size_t np = platens.size();
     u_now_.resize(np);
@@ -174,7 +180,12 @@ class ContactDriver {
       search = search || (u_now_[k] - platens[k].u_build).norm() > 0.5 * params.buffer;
     }
     search = search || bp_.needs_rebuild(x);
-    if (search) rebuild(x);
+    if (search) {
+      rebuild(x);
+      soft_pending_ = false;
+      updates_since_build_ = 0;
+    }
+    ++updates_since_build_;
     const auto t1 = clock::now();
     narrow_phase(x, v, dt);
     const auto t2 = clock::now();
@@ -332,6 +343,9 @@ class ContactDriver {
 
   BroadPhase bp_;
   bool dirty_ = true;
+  bool soft_pending_ = false;            // softened CIEs not yet seen by a search
+  std::size_t updates_since_build_ = 0;
+  static constexpr std::size_t kSoftenedRebuildEvery = 50;
   std::vector<double> kface_, amax_;        // [elem]
   std::vector<double> x_ref_;               // [node][3] reference positions
   Eigen::Vector3d ref_x(std::int32_t v) const { return Eigen::Map<const Eigen::Vector3d>(&x_ref_[3 * static_cast<std::size_t>(v)]); }
@@ -398,7 +412,12 @@ class ContactDriver {
       }
     for (std::size_t o = 0; o < old_pairs_.size(); ++o)
       if (!used_[o] && old_fric_[o].spring.squaredNorm() > 0.0) e_friction_ += release_friction(old_fric_[o], kt_pair(old_pairs_[o]));
-    // Tet-platen candidates: a node closer than the buffer.
+    // Tet-platen candidates: a node closer than the buffer, among ALL contact elements (not only
+    // those on a free face). Then U = k int d dV is the integral over the penetrated part of the
+    // whole body and stays continuous when a crack exposes elements next to a loaded contact zone:
+    // with the active elements only, an element whose face became free while its nodes were
+    // already in the platen brought its whole penetration energy at once (a crushing run gained
+    // 0.36 J, 3 % of W, in one step).
     old_ppairs_.swap(ppairs_);
     old_pfric_.swap(pfric_);
     ppairs_.clear();
@@ -407,7 +426,7 @@ class ContactDriver {
       pp_begin_[k] = ppairs_.size();
       const Platen& P = platens[k];
       const Eigen::Vector3d p = P.point(u_now_[k]);
-      for (const std::int32_t e : topo.active) {
+      for (std::int32_t e = 0; e < static_cast<std::int32_t>(topo.n_elems); ++e) {
         double dmin = std::numeric_limits<double>::infinity();
         const std::int32_t* en = &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
         for (int a = 0; a < 4; ++a) dmin = std::min(dmin, (Eigen::Map<const Eigen::Vector3d>(x + 3 * static_cast<std::size_t>(en[a])) - p).dot(P.normal));

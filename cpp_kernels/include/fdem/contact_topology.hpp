@@ -22,7 +22,10 @@
 //  (2) cells joined by an intact CIE (the CIE carries it; compression is never damaged);
 //      face neighbours whose CIE has been removed are never excluded by (3);
 //  (3) vertex and edge neighbours of the broken layout (distinct nodes at a common reference
-//      vertex v) that are still joined through intact CIEs around v: in the star of v (the
+//      vertex v) that are still joined through sound CIEs around v (not removed and not
+//      softened, i.e. mean damage < 1/2: CohesiveElements::softened; through nearly failed CIEs
+//      such neighbours interpenetrated by a millimetre unseen and then brought up to 1.4 J of
+//      contact energy at once when the chain was cut): in the star of v (the
 //      cells that contain v), two cells are joined iff a chain of intact CIEs whose facets
 //      contain v leads from one to the other. Components are kept per (cell, local vertex) and
 //      recomputed for the three vertices of a facet whenever its CIE is removed, so a crack
@@ -68,6 +71,7 @@ class ContactTopology {
   std::vector<std::int32_t> cie_cells;   // [cie][2]
   std::vector<std::int8_t> cie_face;     // [cie][2] local face of each side
   std::vector<std::uint8_t> cie_removed;  // [cie] removals seen so far
+  std::vector<std::uint8_t> cie_softened;  // [cie] softened CIEs seen so far (join no vertex star)
   std::vector<std::int32_t> comp;        // [cell*4 + a] joined component of (cell, local vertex a) (lowest slot)
   std::vector<std::uint8_t> particle_broken;  // [particle] 1 = some CIE of the particle has been removed
   // Contact elements.
@@ -124,6 +128,7 @@ class ContactTopology {
     cie_cells.assign(cie_cells_, cie_cells_ + 2 * n_cie);
     cie_face.assign(2 * n_cie, -1);
     cie_removed.assign(n_cie, 0);
+    cie_softened.assign(n_cie, 0);
     for (std::ptrdiff_t k = 0; k < n_cie; ++k) {
       const std::int32_t A = cie_cells[2 * k], B = cie_cells[2 * k + 1];
       if (A < 0 || A >= n_cells || B < 0 || B >= n_cells || A == B) throw std::invalid_argument("contact: CIE " + std::to_string(k) + " does not join two cells of the mesh");
@@ -221,6 +226,26 @@ class ContactTopology {
     return count;
   }
 
+  /// Reads the CIEs' softened flags (CohesiveElements::softened; n must be n_cie): a softened
+  /// CIE stops joining the cells around its vertices (rule 3) and its particle counts as broken
+  /// (rule 0); its two cells stay excluded as face neighbours (rule 2) until it is removed, since
+  /// its compression is never damaged. Returns the number of new softened CIEs.
+  std::ptrdiff_t sync_softened(const std::uint8_t* softened, std::ptrdiff_t n) {
+    if (n != n_cie) throw std::invalid_argument("contact: the cohesive elements have " + std::to_string(n) + " CIEs, the contact topology " + std::to_string(n_cie));
+    if (n == 0 || std::memcmp(softened, cie_softened.data(), static_cast<std::size_t>(n)) == 0) return 0;
+    std::ptrdiff_t count = 0;
+    for (std::ptrdiff_t k = 0; k < n; ++k) {
+      if (!softened[k] || cie_softened[static_cast<std::size_t>(k)]) continue;
+      cie_softened[static_cast<std::size_t>(k)] = 1;
+      ++count;
+      const std::int32_t A = cie_cells[2 * k];
+      particle_broken[static_cast<std::size_t>(particle[static_cast<std::size_t>(A)])] = 1;
+      for (int a = 0; a < 4; ++a)
+        if (a != cie_face[2 * k]) recompute_star(vertex[4 * static_cast<std::size_t>(A) + a]);
+    }
+    return count;
+  }
+
   /// Rebuilds the list of participating elements from the free faces.
   void update_active() {
     active.clear();
@@ -259,7 +284,7 @@ class ContactTopology {
   }
   // Joins, at each of its three vertices, the two cells of intact CIE k.
   void unite_cie(std::ptrdiff_t k) {
-    if (cie_removed[static_cast<std::size_t>(k)]) return;
+    if (cie_removed[static_cast<std::size_t>(k)] || cie_softened[static_cast<std::size_t>(k)]) return;
     const std::int32_t A = cie_cells[2 * k], B = cie_cells[2 * k + 1];
     for (int a = 0; a < 4; ++a)
       for (int b = 0; b < 4; ++b)
@@ -275,7 +300,7 @@ class ContactTopology {
       for (int f = 0; f < 4; ++f) {
         if (f == lv) continue;  // the face opposite v does not contain v
         const std::int32_t k = face_cie[4 * static_cast<std::size_t>(c) + f];
-        if (k < 0 || cie_removed[static_cast<std::size_t>(k)]) continue;
+        if (k < 0 || cie_removed[static_cast<std::size_t>(k)] || cie_softened[static_cast<std::size_t>(k)]) continue;
         const std::int32_t o = cie_cells[2 * k] == c ? cie_cells[2 * k + 1] : cie_cells[2 * k];
         for (int b = 0; b < 4; ++b)
           if (vertex[4 * static_cast<std::size_t>(o) + b] == v) unite(s, 4 * o + b);

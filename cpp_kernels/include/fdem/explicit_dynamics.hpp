@@ -277,7 +277,8 @@ class ExplicitSolver {
   // The contact update at the current positions (x_n, v_{n-1/2}), once per step.
   void update_contact() {
     if (!has_contact() || contact_current) return;
-    contact.update(x.data(), v_half.data(), dt, time, has_cie() ? cie.broken.data() : nullptr, cie.n_cie);
+    contact.update(x.data(), v_half.data(), dt, time, has_cie() ? cie.broken.data() : nullptr, cie.n_cie,
+                   has_cie() ? cie.softened.data() : nullptr);
     contact_current = true;
   }
 
