@@ -64,6 +64,26 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_crush(args) -> int:
+    """fdem crush: the single-particle crushing test (paper Sect. 3, Fig. 3)."""
+    from .crushing import CrushRun
+
+    cfg = config.load(config.CRUSH, args.config, args.set, args.seed)
+    run = CrushRun(cfg)
+    print(f"fdem crush: {_describe(run, run.cfg)}; top platen {cfg['crush']['speed']:g} m/s, "
+          f"up to {1e3 * run.max_travel:.2f} mm of travel")
+    s = run.run(args.out, progress=False if args.no_progress else None, config_text=config.dumps(cfg))
+    print(_results(s))
+    frac = ", ".join(f"{100 * v:.1f}" for v in s["fragment_volume_fractions"][:5])
+    print(f"crushing: peak force {1e-3 * s['peak_force_N']:.2f} kN at {1e3 * s['disp_at_peak_m']:.3f} mm "
+          f"(sigma = F/d^2 = {1e-6 * s['sigma_Pa']:.2f} MPa), {s['stop_reason']} at {1e3 * s['final_travel_m']:.3f} mm; "
+          f"{s['n_broken']} of {s['n_cie']} CIEs broken, {s['n_fragments']} fragments ({s['n_major_fragments']} of >= 5 % volume; "
+          f"largest {frac} %); max E_k/W before the peak {s['Ek_over_W_max_before_peak']:.2e}")
+    print(f"output: {args.out}/ (summary.json, history.csv, force_displacement.png, fracture_sequence.png, "
+          f"energy.png, fields.pvd, config.toml)")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -88,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("contact", help="explicit run with contact and rigid platens (single-particle crushing set-up)")
     _common(p, "results/contact")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("crush", help="single-particle crushing test (paper Sect. 3, Fig. 3): the main demo")
+    _common(p, "results/crush")
+    p.set_defaults(func=cmd_crush)
+    from . import campaign
+
+    campaign.add_parser(sub)
     p = sub.add_parser("bench", help="benchmark of the kernels against a dolfinx/UFL loop")
     p.add_argument("--json", action="store_true", help="one JSON object per case on stdout")
     p.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000], help="approximate tet counts")

@@ -104,6 +104,7 @@ PLATEN = {
     "normal": [0.0, 0.0, 1.0],  # its normal into the allowed side (at = "point"; normalised)
     "velocity": [0.0, 0.0, 0.0],  # prescribed velocity [m/s]
     "until": math.inf,  # the platen stops (is held) from this time on [s]
+    "ramp": 0.0,  # the velocity rises smoothly from 0 over this time [s] (v (1 - cos(pi t/ramp))/2); 0 = at once
     "penalty": 0.0,  # k of U = k int d dV [Pa/m]; 0 = 8 eps_p / mean height of the contact faces
 }
 
@@ -148,6 +149,42 @@ CONTACT_RUN["platens"] = {
     "bottom": {**PLATEN, "at": "z_min"},
     "top": {**PLATEN, "at": "z_max", "velocity": [0.0, 0.0, -0.5]},
 }
+
+# `fdem crush`: the paper's single-particle crushing test (Sect. 3, Fig. 3): a breakable sphere
+# (cohesive elements between all its tets) between two rigid platens, the bottom one fixed, the
+# top one moving down at `crush.speed` after a smooth start; the run stops when the particle has
+# failed (the top force dropped below stop_fraction of the peak) plus a little travel, or at
+# the maximum travel. The platens and the duration follow from the `crush` section.
+CRUSH_LOADING = {
+    "speed": 0.5,  # top platen speed [m/s] (quasi-static: docs/crushing.md measures E_k / W)
+    "ramp": 1e-3,  # the speed rises smoothly from 0 over this time [s] (a slow start: docs/crushing.md)
+    "max_strain": 0.03,  # stop at this platen travel / initial particle height [-]
+    "stop_fraction": 0.3,  # failed: top force below this fraction of the peak after a CIE broke [-]
+    "post_failure_strain": 0.001,  # travel / height run on after the failure (the post-peak curve) [-]
+    "snapshot_every": 10,  # keep the state of every n-th history row for the fracture pictures
+}
+CRUSH = copy.deepcopy(ELASTIC)
+CRUSH["mesh"]["layout"] = "broken"
+CRUSH["cohesive"]["enabled"] = True
+CRUSH["contact"]["enabled"] = True
+CRUSH["boundary"] = {}
+CRUSH["time"] = {k: v for k, v in TIME.items() if k != "duration"}  # from crush.max_strain
+CRUSH["output"]["history_interval"] = 0.0  # 0 = max travel / 2000 of travel
+CRUSH["output"]["field_interval"] = 0.0  # 0 = max travel / 40 of travel; negative = none
+CRUSH["crush"] = CRUSH_LOADING
+# Mass-proportional damping c = 2000 1/s: damps the bounce of the particle between the two
+# platen contacts (about 2.4 kHz for the default sphere; damping ratio c / (2 omega) = 7 %),
+# which a faceted sphere's first contact excites; the drag on the sphere moving at half the
+# platen speed is c m v / 2 = 0.15 kN, 0.4 % of its peak force (docs/crushing.md).
+CRUSH["damping"]["mass"] = 2000.0
+# Fracture energies of the crushing test: 1/5 of design.md's (G_IC = 20, G_IIC = 100 J/m^2).
+# The paper's Table 1 is lost; with 100 / 500 J/m^2 the default sphere peaks at 38.8 kN (3.1 x
+# the paper's 12.4 kN) and cracks stay partly unbroken by the end; with these it peaks at 23.4 kN
+# and splits into three major pieces, as the paper's does. A calibration, documented in
+# docs/crushing.md; the paper's peak is therefore no independent check of ours.
+CRUSH["cohesive"]["GIc"] = 20.0
+CRUSH["cohesive"]["GIIc"] = 100.0
+del CRUSH["platens"]  # the two platens are set by the crush section
 
 # Sections whose entries are user-named sub-tables with a common schema.
 NAMED_TABLES = {("boundary",): BOUNDARY_SET, ("platens",): PLATEN}
@@ -198,7 +235,7 @@ def _parse_set(item: str) -> tuple[str, Any]:
 def _merge(cfg: dict, user: dict, schema: dict, path: tuple) -> None:
     for key, value in user.items():
         where = ".".join(path + (key,))
-        if path + (key,) in NAMED_TABLES:
+        if path + (key,) in NAMED_TABLES and key in schema:
             if not isinstance(value, dict):
                 raise ConfigError(f"{where} must be a table of named entries")
             sub_schema = NAMED_TABLES[path + (key,)]
@@ -280,7 +317,8 @@ def validate(cfg: dict) -> None:
             _require(bool(m["file"]), "mesh.file must name a .msh file when mesh.shape = 'file'")
     if "time" in cfg:
         t = cfg["time"]
-        _finite_positive(cfg, "time", "duration")
+        if "duration" in t:
+            _finite_positive(cfg, "time", "duration")
         _require(math.isfinite(t["dt"]) and t["dt"] >= 0, f"time.dt must be >= 0 (0 = automatic), got {t['dt']}")
         _require(0 < t["safety"] <= 1, f"time.safety must lie in (0, 1], got {t['safety']}")
     if "damping" in cfg:
@@ -296,6 +334,16 @@ def validate(cfg: dict) -> None:
     if "run" in cfg:
         _require(cfg["run"]["threads"] >= 0, f"run.threads must be >= 0, got {cfg['run']['threads']}")
         _require(cfg["run"]["seed"] >= 0, f"run.seed must be >= 0, got {cfg['run']['seed']}")
+    if "crush" in cfg:
+        c = cfg["crush"]
+        for k in ("speed", "max_strain"):
+            _finite_positive(cfg, "crush", k)
+        _require(math.isfinite(c["ramp"]) and c["ramp"] >= 0, f"crush.ramp must be >= 0, got {c['ramp']}")
+        _require(0 < c["stop_fraction"] < 1, f"crush.stop_fraction must lie in (0, 1), got {c['stop_fraction']}")
+        _require(math.isfinite(c["post_failure_strain"]) and c["post_failure_strain"] >= 0,
+                 f"crush.post_failure_strain must be >= 0, got {c['post_failure_strain']}")
+        _require(c["snapshot_every"] >= 1, f"crush.snapshot_every must be >= 1, got {c['snapshot_every']}")
+        _require(c["max_strain"] < 0.5, f"crush.max_strain must be < 0.5 (the platens would meet), got {c['max_strain']}")
     if "contact" in cfg:
         _validate_contact(cfg)
     for name, b in cfg.get("boundary", {}).items():
@@ -324,6 +372,7 @@ def _validate_contact(cfg: dict) -> None:
         _require(math.isfinite(p["gap"]), f"platens.{name}.gap must be finite")
         _require(math.sqrt(sum(v * v for v in p["normal"])) > 0, f"platens.{name}.normal must not be zero")
         _require(p["until"] > 0, f"platens.{name}.until must be > 0")
+        _require(math.isfinite(p["ramp"]) and p["ramp"] >= 0, f"platens.{name}.ramp must be >= 0, got {p['ramp']}")
         _require(math.isfinite(p["penalty"]) and p["penalty"] >= 0, f"platens.{name}.penalty must be >= 0 (0 = automatic), got {p['penalty']}")
 
 

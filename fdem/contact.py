@@ -101,6 +101,30 @@ def _platen_plane(spec: dict, X: np.ndarray, name: str) -> tuple[np.ndarray, np.
     return p, n
 
 
+def platen_path(velocity: np.ndarray, ramp: float, until: float, segments: int = 32):
+    """Displacement table (t, u, v_after) of a platen: the velocity rises smoothly from 0 to
+    `velocity` over `ramp` seconds, v(t) = v (1 - cos(pi t / ramp)) / 2, so that the loading
+    starts without an impact (quasi-static start), stays constant, and stops at `until` (held).
+    The table is piecewise linear in u with `segments` pieces over the ramp (the exact u at the
+    nodes: u = v (t - ramp/pi sin(pi t/ramp)) / 2)."""
+    v = np.asarray(velocity, dtype=float)
+
+    def u(t):
+        t = np.asarray(t, dtype=float)
+        if ramp <= 0:
+            return t[:, None] * v[None, :]
+        inside = 0.5 * (t - ramp / math.pi * np.sin(math.pi * np.minimum(t, ramp) / ramp))
+        after = t - 0.5 * ramp
+        return np.where(t < ramp, inside, after)[:, None] * v[None, :]
+
+    t_end = min(ramp, until)
+    ts = list(np.linspace(0.0, t_end, segments + 1)) if ramp > 0 else [0.0]
+    if until > ts[-1] and math.isfinite(until):
+        ts.append(until)
+    t = np.array(ts)
+    return t, u(t), (np.zeros(3) if math.isfinite(until) else v.copy())
+
+
 def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | None = None, cohesive=None) -> ContactModel:
     """The contact driver on a bulk model (any layout: continuous, broken or mixed) with the
     CIEs of a CohesiveModel (their removal frees faces), from the config sections ``contact``
@@ -145,10 +169,7 @@ def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | 
             raise ConfigError(f"platens.{name}: {e}") from None
         v = np.asarray(spec["velocity"], dtype=float)
         until = spec["until"]
-        if math.isinf(until):
-            driver.set_platen_path(k, np.zeros(1), np.zeros((1, 3)), v)
-        else:
-            driver.set_platen_path(k, np.array([0.0, until]), np.stack([np.zeros(3), v * until]), np.zeros(3))
+        driver.set_platen_path(k, *platen_path(v, spec["ramp"], until))
         model.platens.append(Platen(name, k, point, normal, v, until, penalty))
     return model
 

@@ -29,3 +29,15 @@ def fragment_volume_fractions(labels: np.ndarray, cell_volume: np.ndarray) -> np
     """Volume of each fragment over the total volume, largest first."""
     vol = np.bincount(labels, weights=np.asarray(cell_volume, dtype=float))
     return np.sort(vol / vol.sum())[::-1]
+
+
+def node_sharing_pairs(cell_nodes: np.ndarray) -> np.ndarray:
+    """(n, 2) pairs of cells that share a node: the cells of an unbreakable (continuous)
+    particle are one piece whatever its CIEs; pass them to fragment_labels with the CIEs."""
+    cn = np.asarray(cell_nodes)
+    cells = np.repeat(np.arange(len(cn)), cn.shape[1])
+    nodes = cn.ravel()
+    order = np.lexsort((cells, nodes))
+    n, c = nodes[order], cells[order]
+    same = n[1:] == n[:-1]
+    return np.stack([c[:-1][same], c[1:][same]], axis=1)

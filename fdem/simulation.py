@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels, config, contact as contact_mod, meshing, model as model_mod, output
+from . import _kernels, config, contact as contact_mod, fragments, meshing, model as model_mod, output
 from .errors import ConfigError, FdemError, InstabilityError
 
 AXES = "xyz"
@@ -172,10 +172,12 @@ class ElasticRun:
             raise InstabilityError(f"energy blow-up at t = {row['time_s']:.4e} s (E_s + E_k = {e['Es'] + e['Ek']:.3e} J "
                                    f"against {scale:.3e} J put in): the time step is above the stability limit")
 
-    def run(self, out_dir, progress: bool | None = None) -> dict:
+    def run(self, out_dir, progress: bool | None = None, config_text: str | None = None) -> dict:
+        """Runs to the end and writes the output folder; config_text: the config.toml to write
+        (default: this run's resolved configuration)."""
         cfg = self.cfg
         folder = output.RunFolder(out_dir)
-        (folder.path / "config.toml").write_text(config.dumps(cfg))
+        (folder.path / "config.toml").write_text(config_text if config_text is not None else config.dumps(cfg))
         try:
             summary = self._run(folder, cfg, progress)
         except FdemError as e:
@@ -209,6 +211,7 @@ class ElasticRun:
                    desc="fdem", leave=False)
         max_res = 0.0
         step = 0
+        stop = False
         try:
             while True:
                 if step % hist_every == 0 or step == n_total:
@@ -216,11 +219,12 @@ class ElasticRun:
                     self.check_health(row)
                     history.write(row)
                     max_res = max(max_res, abs(row["energy_residual"]))
-                if fields is not None and (step % field_every == 0 or step == n_total):
+                    stop = self.observe(row)
+                if fields is not None and (step % field_every == 0 or step == n_total or stop):
                     fields.write(self.solver.time, self.model.layout.X, self.solver.x, self.solver.v,
                                  self.cell_fields())
                     pvd.write_text(fields.pvd_text())
-                if step >= n_total:
+                if step >= n_total or stop:
                     break
                 targets = [n_total, (step // hist_every + 1) * hist_every]
                 if field_every:
@@ -239,6 +243,7 @@ class ElasticRun:
         command = "breakage" if self.cohesive is not None else "elastic"
         if self.contact is not None:
             command = "contact" if self.cohesive is None else "breakage+contact"
+        command = self.command_name or command
         output.plot_energies(folder.partial("energy.png"), history.rows,
                              f"fdem {command}: {self.model.n_cells} P{cfg['mesh']['order']} tets")
         last = history.rows[-1]
@@ -258,7 +263,7 @@ class ElasticRun:
             for p in self.contact.platens:
                 key = f"platen_{p.name}_normal_force_N"
                 extra[f"platen_{p.name}_max_normal_force_N"] = max(r[key] for r in history.rows)
-        return {
+        summary = {
             "command": command,
             "n_cells": self.model.n_cells,
             "n_nodes": int(self.model.layout.n_nodes),
@@ -276,6 +281,19 @@ class ElasticRun:
             "field_frames": len(fields.frames) if fields else 0,
             **extra,
         }
+        self.finalize(folder, summary, history.rows)
+        return summary
+
+    # Hooks for specialised runs (fdem.crushing).
+    command_name: str | None = None
+
+    def observe(self, row: dict) -> bool:
+        """Called with every history row; True stops the run after this row."""
+        return False
+
+    def finalize(self, folder: output.RunFolder, summary: dict, rows: list[dict]) -> None:
+        """Called at the end of a successful run, before the folder is finished: extra files
+        (through folder.partial) and summary entries."""
 
     def cell_fields(self) -> dict:
         """Per-tet output fields of a breakable run: the largest damage D of the tet's CIEs
@@ -292,4 +310,5 @@ class ElasticRun:
             cells = self.cohesive.cells[:, side]
             np.maximum.at(damage, cells, d)
             np.add.at(free, cells, np.asarray(c.free_face)[:, side].astype(np.int32))
-        return {"cie_damage": damage, "broken_faces": free}
+        labels = fragments.fragment_labels(n, self.cohesive.cells, np.asarray(c.broken))
+        return {"cie_damage": damage, "broken_faces": free, "fragment": labels.astype(np.int32)}

@@ -41,3 +41,13 @@ def test_all_cies_broken_gives_one_fragment_per_tet_and_two_particles_stay_apart
     labels = fragment_labels(len(two.particle_of_cell), t2.cie_cells, np.zeros(t2.n_cie, bool))
     assert labels.max() == 1
     assert np.array_equal(labels, two.particle_of_cell) or np.array_equal(labels, 1 - two.particle_of_cell)
+
+
+def test_cells_sharing_nodes_are_one_fragment():
+    from fdem.fragments import fragment_labels, node_sharing_pairs
+
+    # cells 0-1 share node 3, cell 2 is apart, cell 3 shares node 9 with cell 2
+    cn = np.array([[0, 1, 2, 3], [3, 4, 5, 6], [7, 8, 9, 10], [9, 11, 12, 13]])
+    pairs = node_sharing_pairs(cn)
+    labels = fragment_labels(4, pairs, np.zeros(len(pairs), dtype=bool))
+    assert labels.tolist() == [0, 0, 1, 1]
