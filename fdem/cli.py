@@ -79,7 +79,7 @@ def cmd_crush(args) -> int:
           f"(sigma = F/d^2 = {1e-6 * s['sigma_Pa']:.2f} MPa), {s['stop_reason']} at {1e3 * s['final_travel_m']:.3f} mm; "
           f"{s['n_broken']} of {s['n_cie']} CIEs broken, {s['n_fragments']} fragments ({s['n_major_fragments']} of >= 5 % volume; "
           f"largest {frac} %); max E_k/W before the peak {s['Ek_over_W_max_before_peak']:.2e}")
-    print(f"output: {args.out}/ (summary.json, history.csv, force_displacement.png, fracture_sequence.png, "
+    print(f"output: {args.out}/ (summary.json, history.csv, force_displacement.png, fracture_sequence[_exploded].png, "
           f"energy.png, fields.pvd, config.toml)")
     return 0
 

@@ -177,11 +177,15 @@ CRUSH["crush"] = CRUSH_LOADING
 # which a faceted sphere's first contact excites; the drag on the sphere moving at half the
 # platen speed is c m v / 2 = 0.15 kN, 0.4 % of its peak force (docs/crushing.md).
 CRUSH["damping"]["mass"] = 2000.0
-# Fracture energies of the crushing test: 1/5 of design.md's (G_IC = 20, G_IIC = 100 J/m^2).
-# The paper's Table 1 is lost; with 100 / 500 J/m^2 the default sphere peaks at 38.8 kN (3.1 x
-# the paper's 12.4 kN) and cracks stay partly unbroken by the end; with these it peaks at 23.4 kN
-# and splits into three major pieces, as the paper's does. A calibration, documented in
-# docs/crushing.md; the paper's peak is therefore no independent check of ours.
+# Strength and fracture energies of the crushing test: a calibration toward the paper's Fig. 3a
+# (its Table 1 is lost; docs/crushing.md). With design.md's f_t = 11 MPa and G_IC, G_IIC = 100,
+# 500 J/m^2 the default sphere peaks at 38.8 kN (3.1 x the paper's 12.4 kN) and is still one
+# piece when the force has dropped; with G/5 it peaks at 23-26 kN (about 2 x) and splits into
+# three or four pieces; with G/5 and mean f_t = 6 MPa at 19.5 kN (1.6 x), three major pieces.
+# The paper's own characteristic stress F/d^2 = 3.4 MPa points to a weak, brittle grain. The
+# paper's peak is therefore no independent check of ours; the fragment pattern and the Weibull
+# statistics are.
+CRUSH["cohesive"]["ft_mean"] = 6e6
 CRUSH["cohesive"]["GIc"] = 20.0
 CRUSH["cohesive"]["GIIc"] = 100.0
 del CRUSH["platens"]  # the two platens are set by the crush section

@@ -198,12 +198,16 @@ class CrushRun(ElasticRun):
                              "x": snap.x.astype(float), "face_mask": face_mask(snap.broken), "fragment": lab})
             crush_figures.render_fracture_sequence(folder.partial("fracture_sequence.png"),
                                                    self.model.layout.cell_nodes, pics)
+            # the same with every fragment moved away from the particle's centre by half its
+            # centroid offset, so that the pieces of the last stages show
+            crush_figures.render_fracture_sequence(folder.partial("fracture_sequence_exploded.png"),
+                                                   self.model.layout.cell_nodes, pics, explode=0.5)
         summary["stages"] = {s: {"travel_m": self.snapshots[k].travel, "force_N": self.snapshots[k].force}
                              for s, k in stages}
 
     def stages(self, force: np.ndarray, travel: np.ndarray, i_peak: int) -> list[tuple[str, int]]:
         """Snapshots at the stages of the curve (Fig. 3b): half the peak on the way up, the
-        first CIE removal, the peak, the failure (force below stop_fraction of the peak), the
+        first CIE removal (if well before the peak), the peak, the failure (force below stop_fraction of the peak), the
         end. Each is the nearest kept snapshot; duplicates dropped, in order of travel."""
         snaps = self.snapshots
         t = np.array([s.travel for s in snaps])
@@ -213,7 +217,7 @@ class CrushRun(ElasticRun):
         if len(up):
             wanted.append(travel[up[0]])
         first_break = next((s.travel for s in snaps if s.broken.any()), None)
-        if first_break is not None and first_break < self.peak[1]:
+        if first_break is not None and first_break < 0.97 * self.peak[1]:  # else it is the peak's picture
             wanted.append(first_break)
         wanted.append(self.peak[1])
         if not math.isnan(self.failure_travel):

@@ -49,7 +49,7 @@ def test_the_particle_fails_splits_and_the_energy_balances(crushed):
     # inertia and damping drag (5 % on this 82-tet mesh at the onset of cracking; an unloaded
     # top platen or a missing bottom reaction would fail this)
     assert s["bottom_force_at_peak_N"] == pytest.approx(s["peak_force_N"], rel=0.1)
-    for f in ("summary.json", "history.csv", "force_displacement.png", "fracture_sequence.png", "energy.png", "config.toml"):
+    for f in ("summary.json", "history.csv", "force_displacement.png", "fracture_sequence.png", "fracture_sequence_exploded.png", "energy.png", "config.toml"):
         assert (out / f).stat().st_size > 0
     assert not list(out.glob("*.partial"))
 
