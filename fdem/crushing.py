@@ -132,14 +132,7 @@ class CrushRun(ElasticRun):
         n_cells = self.model.n_cells
         coh = self.cohesive
         broken = np.asarray(self.solver.cohesive.broken, dtype=bool) if coh is not None else np.zeros(0, bool)
-        cie_cells = coh.cells if coh is not None else np.zeros((0, 2), np.int32)
-        joined = fragments.node_sharing_pairs(self.model.layout.cell_nodes)  # continuous (unbreakable) parts
-        self._joined = joined
-        cie_cells = np.concatenate([cie_cells, joined]).astype(np.int64)
-        broken = np.concatenate([broken, np.zeros(len(joined), dtype=bool)])
-        labels = fragments.fragment_labels(n_cells, cie_cells, broken)
-        broken = broken[:len(broken) - len(joined)]
-        cie_cells = cie_cells[:len(cie_cells) - len(joined)]
+        labels = self.fragment_labels(broken)
         volume = dolfinx_backend.cell_volumes(self.particles.mesh)
         fractions = fragments.fragment_volume_fractions(labels, volume)
         F, d_peak, i_peak = self.peak
@@ -193,7 +186,7 @@ class CrushRun(ElasticRun):
             pics = []
             for s, k in stages:
                 snap = self.snapshots[k]
-                lab = fragments.fragment_labels(n_cells, cie_cells, snap.broken)
+                lab = self.fragment_labels(snap.broken)
                 pics.append({"label": f"{s}: {1e3 * snap.travel:.3f} mm, {1e-3 * snap.force:.1f} kN",
                              "x": snap.x.astype(float), "face_mask": face_mask(snap.broken), "fragment": lab})
             crush_figures.render_fracture_sequence(folder.partial("fracture_sequence.png"),
@@ -204,6 +197,16 @@ class CrushRun(ElasticRun):
                                                    self.model.layout.cell_nodes, pics, explode=0.5)
         summary["stages"] = {s: {"travel_m": self.snapshots[k].travel, "force_N": self.snapshots[k].force}
                              for s, k in stages}
+
+    def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
+        """Fragment of every cell: connected through intact CIEs or shared nodes (the cells of
+        an unbreakable, continuous particle are one piece)."""
+        if not hasattr(self, "_joined"):
+            self._joined = fragments.node_sharing_pairs(self.model.layout.cell_nodes)
+        cie_cells = self.cohesive.cells if self.cohesive is not None else np.zeros((0, 2), np.int32)
+        pairs = np.concatenate([np.asarray(cie_cells, dtype=np.int64).reshape(-1, 2), self._joined])
+        cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(self._joined), dtype=bool)])
+        return fragments.fragment_labels(self.model.n_cells, pairs, cut)
 
     def stages(self, force: np.ndarray, travel: np.ndarray, i_peak: int) -> list[tuple[str, int]]:
         """Snapshots at the stages of the curve (Fig. 3b): half the peak on the way up, the
