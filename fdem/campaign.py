@@ -231,6 +231,11 @@ def _plot(path: Path, per_d: list[dict], sigmas: dict[float, list[float]], size_
                       f"KS p = {r['ks_p']:.2f} (n = {r['n']})")
     ax.set_xscale("log")
     plain_log(ax.xaxis)
+    allsig = np.concatenate([np.asarray(v, dtype=float) for v in sigmas.values()]) if sigmas else np.zeros(0)
+    if len(allsig) and allsig.max() < 3 * allsig.min():  # a narrow range holds no 1-2-3-5 tick: plain ticks
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(6))
+        ax.xaxis.set_minor_locator(ticker.NullLocator())
+        ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set_xlabel(r"characteristic stress $\sigma = F/d^2$ [MPa] (log scale)")
     ax.set_ylabel(r"$\ln\ln(1/P_s)$, $P_s$ by mean rank")
     ax.set_title("Weibull plot (Eq. 15-16)")
