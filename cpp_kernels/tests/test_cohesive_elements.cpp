@@ -347,24 +347,26 @@ TEST(CohesiveElement, CompressionDoesNotDamageAndFailedFacesUnderCompressionCarr
   for (int k = 0; k < 3 * s.nfn; ++k) EXPECT_EQ(s.e.point_force[k], 0.0);
 }
 
-TEST(CohesiveElement, SoftenedOnceTheMeanDamageReachesOneHalf) {
-  // Mode I: D = delta_f (delta - delta_0) / (delta (delta_f - delta_0)) = 1/2 at
-  // delta = 2 delta_f delta_0 / (delta_f + delta_0); the flag tells the contact that the CIE no
-  // longer holds its neighbours together.
+TEST(CohesiveElement, SoftenedOnceTheMeanDamageReachesTheThreshold) {
+  // Mode I: D = delta_f (delta - delta_0) / (delta (delta_f - delta_0)) reaches the threshold Ds
+  // at delta = delta_f delta_0 / (delta_f - Ds (delta_f - delta_0)); the flag tells the contact
+  // that the CIE no longer holds its neighbours together.
   const coh::Params p = material();
-  const double d0 = p.ft / p.kn, df = 2 * p.GIc / p.ft, dh = 2 * df * d0 / (df + d0);
+  const double Ds = CohesiveElements::kSoftened;
+  const double d0 = p.ft / p.kn, df = 2 * p.GIc / p.ft, dh = df * d0 / (df - Ds * (df - d0));
   for (int nfn : {3, 6}) {
     OneCIE c(nfn, p);
     for (int k = 1; k <= 100; ++k) {
       const auto x = c.positions(Vector3d(0.98 * dh * k / 100, 0, 0));
       c.e.update(x.data(), 0.0);
     }
-    EXPECT_EQ(c.e.softened[0], 0) << "mean D = " << c.e.state[0].D;
+    EXPECT_EQ(c.e.softened[0], 0) << "D = " << c.e.state[0].D;
+    EXPECT_LT(c.e.state[0].D, Ds);
     for (int k = 1; k <= 10; ++k) {
       const auto x = c.positions(Vector3d((0.98 + 0.04 * k / 10) * dh, 0, 0));
       c.e.update(x.data(), 0.0);
     }
-    EXPECT_EQ(c.e.softened[0], 1);
+    EXPECT_EQ(c.e.softened[0], 1) << "D = " << c.e.state[0].D;
     EXPECT_FALSE(c.e.broken[0]);
   }
 }

@@ -321,6 +321,34 @@ TEST(ContactTopology, P2SubTetsOnFreeFacesTakePart) {
   }
 }
 
+// Two 10-node cells joined by a CIE, no exterior face listed: nothing takes part until the CIE
+// softens; then every sub-tet of both cells does ("loose" cells, update_active).
+TEST(ContactTopology, CellsOfASoftenedCieTakePartWhole) {
+  const Eigen::Vector3d v[5] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 1, 1}};
+  const int cv[2][4] = {{0, 1, 2, 3}, {4, 1, 3, 2}};  // shared face (1, 2, 3); both positively oriented
+  std::vector<double> X;
+  std::vector<std::int32_t> cells, vert, part = {0, 0};
+  for (int c = 0; c < 2; ++c) {
+    for (int a = 0; a < 4; ++a) {
+      for (int d = 0; d < 3; ++d) X.push_back(v[cv[c][a]][d]);
+      vert.push_back(cv[c][a]);
+    }
+    for (int e = 0; e < 6; ++e) {
+      const Eigen::Vector3d m = 0.5 * (v[cv[c][kP2Edges[e][0]]] + v[cv[c][kP2Edges[e][1]]]);
+      for (int d = 0; d < 3; ++d) X.push_back(m[d]);
+    }
+    for (int k = 0; k < 10; ++k) cells.push_back(10 * c + k);
+  }
+  const std::int32_t cie[2] = {0, 1};
+  ContactTopology t;
+  t.setup(20, X.data(), cells.data(), 10, 2, vert.data(), part.data(), nullptr, nullptr, 0, cie, 1);
+  EXPECT_EQ(t.active.size(), 0u);
+  const std::uint8_t soft = 1;
+  EXPECT_EQ(t.sync_softened(&soft, 1), 1);
+  EXPECT_EQ(t.active.size(), 16u);
+  EXPECT_EQ(t.particle_broken[0], 1);
+}
+
 // Overlapping tets of different particles: the gathered nodal forces are the kernel's, sum to
 // zero with zero moment (friction included), and are -dU/dx without friction.
 TEST(ContactDriver, GatheredForcesEqualAndOppositeAndConservative) {

@@ -240,10 +240,11 @@ struct CohesiveElements {
   std::vector<std::uint8_t> free_face;  // [cie][side] 1 = the face is free contact surface
   // [cie] 1 = softened: the mean damage of its points reached kSoftened (or it is removed). A
   // softened CIE no longer holds its cells' neighbours together for the contact exclusion
-  // (contact_topology.hpp rule 3): its stiffness is mostly gone, so the cells around its vertices
-  // can move into each other and must see each other's contact from then on. Final.
+  // (contact_topology.hpp rule 3): 90 % of its stiffness is gone, so the cells around its
+  // vertices can move into each other and must see each other's contact from then on. Final.
+  // (At 0.5 the balance was as good but twice as many pairs made crushing runs 2.3 x slower.)
   std::vector<std::uint8_t> softened;
-  static constexpr double kSoftened = 0.5;
+  static constexpr double kSoftened = 0.9;
   std::vector<double> break_time;       // [cie] time of removal [s], -1 while in place
   std::vector<double> psi;              // [cie] stored elastic energy at the last update [J]
   std::vector<double> fracture_energy;  // [cie] cumulative fracture dissipation E_d [J]

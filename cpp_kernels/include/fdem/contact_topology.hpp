@@ -9,8 +9,9 @@
 // set-up) or the face of a removed cohesive element (CIE); removals are read from the CIEs'
 // `broken` flags at every update (sync_removed), so new free faces join as CIEs break. A
 // contact element takes part ("active") iff one of its own faces lies on a free face of its
-// cell: for a 4-node cell, iff the cell has a free face; for a 10-node cell, the 4 sub-tets whose
-// face is one of the 4 sub-triangles of that face. Penetrations are kept at a few percent of an
+// cell (for a 4-node cell, iff the cell has a free face; for a 10-node cell, the 4 sub-tets whose
+// face is one of the 4 sub-triangles of that face), or its cell has a softened or removed CIE
+// (then all its elements; see update_active). Penetrations are kept at a few percent of an
 // element height (docs/contact.md), so elements without a face on the surface never touch.
 //
 // Exclusion (pairs of cells that never contact, evaluated at every broad-phase build):
@@ -23,7 +24,7 @@
 //      face neighbours whose CIE has been removed are never excluded by (3);
 //  (3) vertex and edge neighbours of the broken layout (distinct nodes at a common reference
 //      vertex v) that are still joined through sound CIEs around v (not removed and not
-//      softened, i.e. mean damage < 1/2: CohesiveElements::softened; through nearly failed CIEs
+//      softened, i.e. mean damage < 0.9: CohesiveElements::softened; through nearly failed CIEs
 //      such neighbours interpenetrated by a millimetre unseen and then brought up to 1.4 J of
 //      contact energy at once when the chain was cut): in the star of v (the
 //      cells that contain v), two cells are joined iff a chain of intact CIEs whose facets
@@ -72,6 +73,7 @@ class ContactTopology {
   std::vector<std::int8_t> cie_face;     // [cie][2] local face of each side
   std::vector<std::uint8_t> cie_removed;  // [cie] removals seen so far
   std::vector<std::uint8_t> cie_softened;  // [cie] softened CIEs seen so far (join no vertex star)
+  std::vector<std::uint8_t> cell_loose;    // [cell] has a softened or removed CIE: all its elements take part
   std::vector<std::int32_t> comp;        // [cell*4 + a] joined component of (cell, local vertex a) (lowest slot)
   std::vector<std::uint8_t> particle_broken;  // [particle] 1 = some CIE of the particle has been removed
   // Contact elements.
@@ -243,15 +245,25 @@ class ContactTopology {
       for (int a = 0; a < 4; ++a)
         if (a != cie_face[2 * k]) recompute_star(vertex[4 * static_cast<std::size_t>(A) + a]);
     }
+    if (count) update_active();
     return count;
   }
 
-  /// Rebuilds the list of participating elements from the free faces.
+  /// Rebuilds the list of participating elements: those with a face on a free face of their
+  /// cell, and every element of a "loose" cell, one with a softened or removed CIE. Around a
+  /// softened CIE the cells are no longer held together (rule 3 lifted), so an element of such
+  /// a cell may overlap a neighbour through a face that is not free yet; seen only from the face
+  /// rule, it brought its whole overlap when that face was freed (0.135 J in one step, 3 % of W,
+  /// in a coarse crushing run).
   void update_active() {
+    cell_loose.assign(static_cast<std::size_t>(n_cells), 0);
+    for (std::ptrdiff_t k = 0; k < n_cie; ++k)
+      if (cie_softened[static_cast<std::size_t>(k)] || cie_removed[static_cast<std::size_t>(k)])
+        cell_loose[static_cast<std::size_t>(cie_cells[2 * k])] = cell_loose[static_cast<std::size_t>(cie_cells[2 * k + 1])] = 1;
     active.clear();
     for (std::ptrdiff_t e = 0; e < n_elems; ++e) {
       const std::ptrdiff_t c = cell_of(e);
-      bool on = false;
+      bool on = cell_loose[static_cast<std::size_t>(c)] != 0;
       for (int j = 0; j < 4 && !on; ++j) {
         const int f = elem_face_parent[4 * e + j];
         on = f >= 0 && face_free[4 * c + f];
