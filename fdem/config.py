@@ -181,7 +181,7 @@ CRUSH["damping"]["mass"] = 2000.0
 # (its Table 1 is lost; docs/crushing.md). With design.md's f_t = 11 MPa and G_IC, G_IIC = 100,
 # 500 J/m^2 the default sphere peaks at 38.8 kN (3.1 x the paper's 12.4 kN) and is still one
 # piece when the force has dropped; with G/5 it peaks at 23-26 kN (about 2 x) and splits into
-# three or four pieces; with G/5 and mean f_t = 6 MPa at 19.5 kN (1.6 x), three major pieces.
+# three or four pieces; with G/5 and mean f_t = 6 MPa at 19.4 kN (1.6 x), three or four major pieces.
 # The paper's own characteristic stress F/d^2 = 3.4 MPa points to a weak, brittle grain. The
 # paper's peak is therefore no independent check of ours; the fragment pattern and the Weibull
 # statistics are.
