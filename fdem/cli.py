@@ -99,18 +99,14 @@ def cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fdem", description="Combined finite-discrete element method for breakable granular materials")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("elastic", help="explicit finite-strain elastic run (the bulk engine)")
-    _common(p, "results/elastic")
-    p.set_defaults(func=cmd_run)
-    p = sub.add_parser("breakage", help="explicit run with cohesive interface elements (breakable particles)")
-    _common(p, "results/breakage")
-    p.set_defaults(func=cmd_run)
-    p = sub.add_parser("contact", help="explicit run with contact and rigid platens (single-particle crushing set-up)")
-    _common(p, "results/contact")
-    p.set_defaults(func=cmd_run)
-    p = sub.add_parser("crush", help="single-particle crushing test (paper Sect. 3, Fig. 3): the main demo")
-    _common(p, "results/crush")
-    p.set_defaults(func=cmd_crush)
+    runs = [("elastic", "explicit finite-strain elastic run (the bulk engine)", cmd_run),
+            ("breakage", "explicit run with cohesive interface elements (breakable particles)", cmd_run),
+            ("contact", "explicit run with contact and rigid platens (single-particle crushing set-up)", cmd_run),
+            ("crush", "single-particle crushing test (paper Sect. 3, Fig. 3): the main demo", cmd_crush)]
+    for name, text, func in runs:
+        p = sub.add_parser(name, help=text)
+        _common(p, f"results/{name}")
+        p.set_defaults(func=func)
     from . import campaign
 
     campaign.add_parser(sub)

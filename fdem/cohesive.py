@@ -87,6 +87,8 @@ class CohesiveModel:
     elements   fdem._kernels.CohesiveElements (a template: the solver keeps its own copy, read
                the live state through ``solver.cohesive``)
     cells      (n_cie, 2) int32, the cells of side A (0) and side B (1) of every CIE
+    local_facets (n_cie, 2) the CIE's local face in each of its cells (face f is opposite
+               vertex f), when built from the mesh's facet tables
     l_e        element size of Eq. (4)-(5) [m]; kn, ks penalties [Pa/m]; alpha
     ft, c      (n_cie,) tensile strength and cohesion of every CIE [Pa]
     """
@@ -98,6 +100,7 @@ class CohesiveModel:
     alpha: float
     ft: np.ndarray
     c: np.ndarray
+    local_facets: np.ndarray | None = None
 
     @property
     def n_cie(self) -> int:

@@ -47,9 +47,9 @@ def resolved_run_config(cfg: dict, height: float) -> dict:
     max_travel = c["max_strain"] * height
     run = copy.deepcopy(cfg)
     del run["crush"]
-    # u(t) = speed (t - ramp/2) after the ramp (fdem.contact.platen_path)
-    duration = max_travel / speed + (0.5 * ramp if max_travel / speed > 0.5 * ramp else 0.0)
-    run["time"]["duration"] = duration
+    # u(t) = speed (t - ramp/2) after the ramp, and u(t) >= speed (t - ramp/2) within it
+    # (fdem.contact.platen_path): this duration reaches the maximum travel
+    run["time"]["duration"] = max_travel / speed + 0.5 * ramp
     out = run["output"]
     if out["history_interval"] == 0:
         out["history_interval"] = max_travel / 2000 / speed
@@ -147,12 +147,7 @@ class CrushRun(ElasticRun):
         bottom = np.array([r["platen_bottom_normal_force_N"] for r in rows])
         break_time = np.asarray(self.solver.cohesive.break_time) if coh is not None else np.zeros(0)
         break_travel = np.interp(break_time[broken], time, travel) if broken.any() else np.zeros(0)
-        # the balance residual over the run, from the row where W reached 1 % of its final
-        # value on (before, W and E_0 are ~1e-20 J and their ratio means nothing)
-        res = np.array([r["energy_residual"] for r in rows])
-        loaded = W >= 0.01 * W[-1]
         summary.update({
-            "energy_residual_max": float(np.abs(res[loaded]).max()) if loaded.any() else math.nan,
             "peak_force_N": F,
             "disp_at_peak_m": d_peak,
             "platen_distance_at_peak_m": gap0 - d_peak,
@@ -198,16 +193,6 @@ class CrushRun(ElasticRun):
         summary["stages"] = {s: {"travel_m": self.snapshots[k].travel, "force_N": self.snapshots[k].force}
                              for s, k in stages}
 
-    def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
-        """Fragment of every cell: connected through intact CIEs or shared nodes (the cells of
-        an unbreakable, continuous particle are one piece)."""
-        if not hasattr(self, "_joined"):
-            self._joined = fragments.node_sharing_pairs(self.model.layout.cell_nodes)
-        cie_cells = self.cohesive.cells if self.cohesive is not None else np.zeros((0, 2), np.int32)
-        pairs = np.concatenate([np.asarray(cie_cells, dtype=np.int64).reshape(-1, 2), self._joined])
-        cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(self._joined), dtype=bool)])
-        return fragments.fragment_labels(self.model.n_cells, pairs, cut)
-
     def stages(self, force: np.ndarray, travel: np.ndarray, i_peak: int) -> list[tuple[str, int]]:
         """Snapshots at the stages of the curve (Fig. 3b): half the peak on the way up, the
         first CIE removal (if well before the peak), the peak, the failure (force below stop_fraction of the peak), the
@@ -241,7 +226,7 @@ class CrushRun(ElasticRun):
         ext_cells, ext_faces = exterior_faces(vertices, np.asarray(self.particles.particle_of_cell))
         base = np.zeros((self.model.n_cells, 4), dtype=bool)
         base[ext_cells, ext_faces] = True
-        cie_face = self._cie_local_faces(vertices)
+        cie_face = self.cohesive.local_facets
 
         def mask(broken: np.ndarray) -> np.ndarray:
             m = base.copy()
@@ -252,18 +237,6 @@ class CrushRun(ElasticRun):
             return m
 
         return mask
-
-    def _cie_local_faces(self, vertices: np.ndarray) -> np.ndarray:
-        """Local face (opposite vertex) of each CIE in its two cells: the vertex of the cell
-        that is not on the facet."""
-        cells = self.cohesive.cells
-        out = np.empty(cells.shape, dtype=np.int64)
-        for side in (0, 1):
-            va = vertices[cells[:, side]]  # (n, 4)
-            vb = vertices[cells[:, 1 - side]]
-            on = (va[:, :, None] == vb[:, None, :]).any(axis=2)  # vertex of a shared with b
-            out[:, side] = np.argmin(on, axis=1)
-        return out
 
     def crack_orientation(self, broken: np.ndarray, labels: np.ndarray, volume: np.ndarray) -> dict:
         """How the particle split: the fraction of the removed CIE area whose normal lies within

@@ -176,6 +176,7 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     l_e = cohesive_mod.mean_element_size(layout.X, layout.cell_nodes, cells_b if len(cells_b) else None)
     cie = cohesive_mod.build_cohesive(layout.X, new[tables.cie_nodes[on]], tables.cie_cells[on], material,
                                       cohesive_params, seed, l_e)
+    cie.local_facets = np.ascontiguousarray(tables.cie_local_facet[on])
     return bulk_model, cie
 
 

@@ -70,6 +70,16 @@ def energy_residual(e: dict) -> float:
     return gap / scale if scale > 0 else 0.0
 
 
+def residual_max(rows: list[dict]) -> float:
+    """Largest |balance residual| over a history, from the row where |W| reached 1 % of its
+    largest value on (before that, W and E_0 may be ~1e-20 J and their ratio means nothing); all
+    rows when no work is done (a free vibration, measured against E_0)."""
+    W = np.abs([r["W_J"] for r in rows])
+    res = np.abs([r["energy_residual"] for r in rows])
+    loaded = W >= 0.01 * W.max() if W.max() > 0 else np.ones(len(rows), dtype=bool)
+    return float(res[loaded].max())
+
+
 class ElasticRun:
     """A run of the explicit engine: node sets with prescribed velocities, gravity, optional
     damping, (cohesive.enabled) cohesive interface elements in the breakable particles, and
@@ -209,7 +219,6 @@ class ElasticRun:
 
         bar = tqdm(total=n_total, unit="step", disable=(None if progress is None else not progress),
                    desc="fdem", leave=False)
-        max_res = 0.0
         step = 0
         stop = False
         try:
@@ -218,7 +227,6 @@ class ElasticRun:
                     row = self.history_row()
                     self.check_health(row)
                     history.write(row)
-                    max_res = max(max_res, abs(row["energy_residual"]))
                     stop = self.observe(row)
                 if fields is not None and (step % field_every == 0 or step == n_total or stop):
                     fields.write(self.solver.time, self.model.layout.X, self.solver.x, self.solver.v,
@@ -277,7 +285,7 @@ class ElasticRun:
             "threads": self.threads,
             "W_J": last["W_J"], "Es_J": last["Es_J"], "Ek_J": last["Ek_J"], "Edamp_J": last["Edamp_J"],
             "energy_residual": last["energy_residual"],
-            "energy_residual_max": max_res,
+            "energy_residual_max": residual_max(history.rows),
             "field_frames": len(fields.frames) if fields else 0,
             **extra,
         }
@@ -310,5 +318,16 @@ class ElasticRun:
             cells = self.cohesive.cells[:, side]
             np.maximum.at(damage, cells, d)
             np.add.at(free, cells, np.asarray(c.free_face)[:, side].astype(np.int32))
-        labels = fragments.fragment_labels(n, self.cohesive.cells, np.asarray(c.broken))
-        return {"cie_damage": damage, "broken_faces": free, "fragment": labels.astype(np.int32)}
+        return {"cie_damage": damage, "broken_faces": free,
+                "fragment": self.fragment_labels(np.asarray(c.broken, dtype=bool)).astype(np.int32)}
+
+    def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
+        """Fragment of every cell for the removed-CIE flags ``broken``: cells connected through
+        intact CIEs or shared nodes (the cells of an unbreakable, continuous particle are one
+        piece)."""
+        if not hasattr(self, "_joined"):
+            self._joined = fragments.node_sharing_pairs(self.model.layout.cell_nodes)
+        cie_cells = self.cohesive.cells if self.cohesive is not None else np.zeros((0, 2), np.int32)
+        pairs = np.concatenate([np.asarray(cie_cells, dtype=np.int64).reshape(-1, 2), self._joined])
+        cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(self._joined), dtype=bool)])
+        return fragments.fragment_labels(self.model.n_cells, pairs, cut)

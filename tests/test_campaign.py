@@ -229,17 +229,23 @@ assert (res != {{}}) == (MPI.COMM_WORLD.Get_rank() == 0)
 """
 
 
-def test_mpi_two_ranks_match_the_single_process_result(tmp_path):
+def run_mpi_campaign(tmp_path, fake="FakeCrush()"):
+    """MPI_SCRIPT with the given fake under mpirun -n 2; (output folder, completed process)."""
     mpirun = shutil.which("mpirun")
     if mpirun is None:
         pytest.skip("mpirun not found")
     out = tmp_path / "mpi"
     script = tmp_path / "campaign_mpi.py"
-    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out)))
+    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out)).replace("FakeCrush()", fake))
     # a clean environment: this process may itself be an MPI singleton
     env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}
     p = subprocess.run([mpirun, "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, str(script)],
                        capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    return out, p
+
+
+def test_mpi_two_ranks_match_the_single_process_result(tmp_path):
+    out, p = run_mpi_campaign(tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr
     folders = sorted((out / "d060.0mm").iterdir())
     assert [f.name for f in folders] == [f"run_{i:04d}" for i in range(10)]
@@ -255,16 +261,7 @@ def test_mpi_two_ranks_match_the_single_process_result(tmp_path):
 
 
 def test_mpi_interruption_on_one_rank_ends_the_job_instead_of_hanging(tmp_path):
-    mpirun = shutil.which("mpirun")
-    if mpirun is None:
-        pytest.skip("mpirun not found")
-    out = tmp_path / "mpi"
-    script = tmp_path / "campaign_mpi.py"
-    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out))
-                      .replace("FakeCrush()", "FakeCrush(interrupt={3})"))  # job 3 is rank 1's
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}
-    p = subprocess.run([mpirun, "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, str(script)],
-                       capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    out, p = run_mpi_campaign(tmp_path, "FakeCrush(interrupt={3})")  # job 3 is rank 1's
     assert p.returncode != 0 and "[rank 1] campaign aborted: KeyboardInterrupt" in p.stdout
     assert not (out / "weibull.json").exists()
 

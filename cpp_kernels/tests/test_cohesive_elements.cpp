@@ -403,85 +403,6 @@ TEST(CohesiveElement, BadInputIsRefusedNamingTheProblem) {
   EXPECT_THROW(g.setup(nodes.data(), 1, 4, X.data(), 6), std::invalid_argument);
 }
 
-TEST(CohesiveElements, GatheredForcesAndEnergiesAreBitwiseIndependentOfTheThreadCount) {
-  // 3000 P2 CIEs on random triangles sharing nodes at random; random separations in all regimes
-  std::mt19937_64 gen(5);
-  std::uniform_real_distribution<double> U(0.0, 1.0);
-  const int n_cie = 3000, nfn = 6;
-  const std::ptrdiff_t n_nodes = 2 * nfn * n_cie;
-  std::vector<double> X(3 * n_nodes);
-  std::vector<std::int32_t> nodes(2 * nfn * n_cie);
-  for (int c = 0; c < n_cie; ++c) {
-    Vector3d o(U(gen), U(gen), U(gen)), a(0.01 * U(gen) + 0.005, 0.002 * U(gen), 0), b(0.002 * U(gen), 0.01 * U(gen) + 0.005, 0.001 * U(gen));
-    Vector3d v[6] = {o, o + a, o + b, o + 0.5 * a, o + 0.5 * (a + b), o + 0.5 * b};
-    for (int side = 0; side < 2; ++side)
-      for (int k = 0; k < nfn; ++k) {
-        const int id = (2 * c + side) * nfn + k;
-        nodes[id] = id;
-        for (int i = 0; i < 3; ++i) X[3 * id + i] = v[k][i];
-      }
-  }
-  // share nodes between CIEs: side-A node k of CIE c+1 is replaced by side-A node k of CIE c when
-  // they are made to coincide (so the gather really sums several slots per node)
-  for (int c = 1; c < n_cie; c += 2)
-    for (int k = 0; k < 3; ++k) {
-      const int id = (2 * c) * nfn + k, prev = (2 * (c - 1)) * nfn + k;
-      for (int i = 0; i < 3; ++i) X[3 * id + i] = X[3 * prev + i];
-      for (int i = 0; i < 3; ++i) X[3 * ((2 * c + 1) * nfn + k) + i] = X[3 * prev + i];
-      nodes[id] = prev;
-    }
-  // the edge nodes of the modified CIEs must stay midpoints: rebuild them
-  for (int c = 1; c < n_cie; c += 2)
-    for (int side = 0; side < 2; ++side) {
-      const int base = (2 * c + side) * nfn;
-      const int e[3][2] = {{0, 1}, {1, 2}, {2, 0}};
-      for (int m = 0; m < 3; ++m)
-        for (int i = 0; i < 3; ++i) X[3 * (base + 3 + m) + i] = 0.5 * (X[3 * nodes[base + e[m][0]] + i] + X[3 * nodes[base + e[m][1]] + i]);
-    }
-  const coh::Params p = material();
-  std::vector<double> ft(n_cie), cc(n_cie), G1(n_cie, p.GIc), G2(n_cie, p.GIIc);
-  const std::vector<double> draws = sample_lognormal(p.ft, 0.2, n_cie, 3);
-  for (int c = 0; c < n_cie; ++c) { ft[c] = draws[c]; cc[c] = coh::cohesion_from_ft(ft[c], deg(50)); }
-  // each step: every node jitters by up to 1 um, every CIE's side B moves by up to 10 um per
-  // component (its own nodes), so CIEs open, close, shear, soften and break
-  std::vector<std::vector<double>> dx(5, std::vector<double>(3 * n_nodes));
-  for (auto& step : dx) {
-    for (auto& v : step) v = 2e-6 * (U(gen) - 0.5);
-    for (int c = 0; c < n_cie; ++c) {
-      const Vector3d common(2e-5 * (U(gen) - 0.5), 2e-5 * (U(gen) - 0.5), 2e-5 * (U(gen) - 0.5));
-      for (int k = 0; k < nfn; ++k)
-        for (int i = 0; i < 3; ++i) step[3 * ((2 * c + 1) * nfn + k) + i] += common[i];
-    }
-  }
-  auto run = [&](int threads, std::vector<double>& f, double* energies) {
-    omp_set_num_threads(threads);
-    CohesiveElements e;
-    e.setup(nodes.data(), n_cie, nfn, X.data(), n_nodes);
-    e.set_material(p, ft.data(), cc.data(), G1.data(), G2.data());
-    std::vector<double> x = X;
-    f.assign(3 * n_nodes, 0.0);
-    for (const auto& step : dx) {
-      for (std::size_t d = 0; d < x.size(); ++d) x[d] += step[d];
-      EXPECT_EQ(e.update(x.data(), 0.0), -1);
-    }
-    e.add_forces(f.data());
-    energies[0] = e.stored_energy();
-    energies[1] = e.fracture_dissipation();
-    energies[2] = e.friction_dissipation();
-    energies[3] = static_cast<double>(e.n_broken());
-  };
-  std::vector<double> f1, f2;
-  double e1[4], e2[4];
-  run(1, f1, e1);
-  run(2, f2, e2);
-  omp_set_num_threads(2);
-  EXPECT_TRUE(f1 == f2) << "forces differ between 1 and 2 threads";
-  for (int i = 0; i < 4; ++i) EXPECT_EQ(e1[i], e2[i]) << "energy term " << i;
-  EXPECT_GT(e1[1], 0.0) << "the random walk did damage CIEs (all regimes exercised)";
-  EXPECT_GT(e1[3], 0.0) << "and broke some";
-  std::printf("[ measured ] 3000 P2 CIEs: %g broken, bitwise equal forces/energies on 1 and 2 threads\n", e1[3]);
-}
-
 namespace {
 // Random CIEs (P1 or P2 facets on random triangles, some nodes shared) and random steps that
 // open, close, shear, soften and break them.
@@ -575,6 +496,38 @@ void expect_same(const CohesiveElements& a, const CohesiveElements& b, const std
   EXPECT_EQ(bad, 0u) << what << ": points with a different history";
 }
 }  // namespace
+
+TEST(CohesiveElements, GatheredForcesAndEnergiesAreBitwiseIndependentOfTheThreadCount) {
+  // 3000 P2 CIEs on random triangles sharing nodes; each step every node jitters by up to 1 um and
+  // every CIE's side B moves by up to 10 um per component, so CIEs open, close, shear, soften
+  // and break
+  const RandomCIEs r(6, 3000, 5, 2e-5, 5);
+  auto run = [&](int threads, std::vector<double>& f, double* energies) {
+    omp_set_num_threads(threads);
+    CohesiveElements e = r.make();
+    std::vector<double> x = r.X;
+    f.assign(3 * r.n_nodes, 0.0);
+    for (const auto& step : r.dx) {
+      for (std::size_t d = 0; d < x.size(); ++d) x[d] += step[d];
+      EXPECT_EQ(e.update(x.data(), 0.0), -1);
+    }
+    e.add_forces(f.data());
+    energies[0] = e.stored_energy();
+    energies[1] = e.fracture_dissipation();
+    energies[2] = e.friction_dissipation();
+    energies[3] = static_cast<double>(e.n_broken());
+  };
+  std::vector<double> f1, f2;
+  double e1[4], e2[4];
+  run(1, f1, e1);
+  run(2, f2, e2);
+  omp_set_num_threads(2);
+  EXPECT_TRUE(f1 == f2) << "forces differ between 1 and 2 threads";
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(e1[i], e2[i]) << "energy term " << i;
+  EXPECT_GT(e1[1], 0.0) << "the random walk did damage CIEs (all regimes exercised)";
+  EXPECT_GT(e1[3], 0.0) << "and broke some";
+  std::printf("[ measured ] 3000 P2 CIEs: %g broken, bitwise equal forces/energies on 1 and 2 threads\n", e1[3]);
+}
 
 TEST(CohesiveElements, BlockedFastKernelGivesTheSameDoublesAsThePerCIEReference) {
   // update() (blocks of 8, fast path, 2 lanes, threads) against update_reference() (one CIE at a
