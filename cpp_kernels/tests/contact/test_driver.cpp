@@ -511,3 +511,63 @@ TEST(PlatenServo, ConvergesToTheTargetForceOfALinearSampleAndRestsOnItsStop) {
   EXPECT_THROW(p.set_servo(target, 0.0, vmax), std::invalid_argument);
   EXPECT_THROW(p.set_servo(target, gain, vmax, std::nan("")), std::invalid_argument);
 }
+
+// The driver rejects most candidate pairs on per-step element boxes and face planes before
+// tet_tet_contact: the rejection must never drop a pair that tet_tet_contact puts in contact.
+// Pairs of tets (each its own particle) mirrored across a face of the first and shifted along its
+// normal by -1e-6 .. +1e-6 of the size, i.e. nearly touching, touching at round-off, barely
+// overlapping, plus random tets in a cloud: the driver's touching count and penalty energy equal
+// those of tet_tet_contact applied to every candidate pair.
+TEST(ContactDriver, ElementBoundsRejectOnlyPairsWithoutContact) {
+  std::mt19937_64 g(11);
+  Cloud cl;
+  std::int32_t part = 0;
+  const double shifts[] = {-1e-6, -1e-9, -1e-12, -1e-15, 0.0, 1e-15, 1e-12, 1e-9, 1e-6};
+  for (int rep = 0; rep < 12; ++rep)
+    for (double sh : shifts) {
+      Eigen::Vector3d a[4], b[4];
+      const Eigen::Vector3d c(3.0 * part, 0.0, 0.0);
+      random_tet(g, c, 1.0, a);
+      const int f = rep % 4;  // mirror across face f (opposite node f)
+      const Eigen::Vector3d o = a[(f + 1) % 4];
+      Eigen::Vector3d n = (a[(f + 2) % 4] - o).cross(a[(f + 3) % 4] - o).normalized();
+      if (n.dot(a[f] - o) > 0) n = -n;  // outward
+      for (int k = 0; k < 4; ++k) b[k] = a[k] - 2.0 * n.dot(a[k] - o) * n + sh * n;
+      std::swap(b[2], b[3]);  // mirroring flips the orientation
+      const std::int32_t va[4] = {8 * part, 8 * part + 1, 8 * part + 2, 8 * part + 3};
+      const std::int32_t vb[4] = {8 * part + 4, 8 * part + 5, 8 * part + 6, 8 * part + 7};
+      cl.add_tet(a, va, 2 * part, 0b1111);
+      cl.add_tet(b, vb, 2 * part + 1, 0b1111);
+      ++part;
+    }
+  const std::int32_t base = 8 * part;
+  for (int k = 0; k < 300; ++k) {  // a cloud of overlapping and separate tets
+    Eigen::Vector3d p[4];
+    random_tet(g, rnd_vec(g, 0.0, 4.0) + Eigen::Vector3d(0.0, 10.0, 0.0), 1.0, p);
+    const std::int32_t vid[4] = {base + 4 * k, base + 4 * k + 1, base + 4 * k + 2, base + 4 * k + 3};
+    cl.add_tet(p, vid, 2 * part + k, 0b1111);
+  }
+  const double eps = 1e6;
+  std::vector<double> v(cl.x.size(), 0.0);
+  Driver d = cl.driver(eps, 0.05);
+  d.update(cl.x.data(), v.data(), 1e-4, 0.0, nullptr, 0);
+  std::size_t touching = 0;
+  double energy = 0.0;
+  for (const CandidatePair& p : d.pairs()) {
+    Mat34 xa, xb;
+    for (int k = 0; k < 4; ++k)
+      for (int dd = 0; dd < 3; ++dd) {
+        xa(dd, k) = cl.x[3 * cl.cells[4 * p.i + k] + dd];
+        xb(dd, k) = cl.x[3 * cl.cells[4 * p.j + k] + dd];
+      }
+    const TetPairResult r = tet_tet_contact(xa, xb, eps);
+    if (r.in_contact && !r.degenerate) {
+      ++touching;
+      energy += r.energy;
+    }
+  }
+  std::printf("[ measured ] %zu candidate pairs, %zu in contact (driver %zu)\n", d.pairs().size(), touching, d.stats.touching);
+  EXPECT_GT(touching, 50u);
+  EXPECT_EQ(d.stats.touching, touching);
+  EXPECT_NEAR(d.penalty_energy(), energy, 1e-12 * energy);
+}

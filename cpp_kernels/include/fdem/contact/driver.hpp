@@ -108,6 +108,7 @@ class Driver : public core::ForceTerm {
     fric_.clear();
     pfric_.clear();
     gather_.build(n_nodes, 0, [](std::size_t) { return 0; }, [](std::size_t) { return 0; }, [](std::size_t) { return true; });
+    build_dense_gather();
     slot_force_.clear();
     dirty_ = true;
     e_friction_ = e_penalty_ = e_spring_ = 0.0;
@@ -199,10 +200,10 @@ class Driver : public core::ForceTerm {
   }
 
   /// Adds the contact force on node n (gathered in the fixed slot order) to out[3].
-  void node_force(std::ptrdiff_t n, double* out) const { gather_.add_node_force(n, slot_force_.data(), out); }
+  void node_force(std::ptrdiff_t n, double* out) const { dense_.add_node_force(n, node_force_.data(), out); }
 
   /// f[node*3 + d] += scale x contact force (all nodes).
-  void add_forces(double* f, double scale) const { gather_.add_forces(slot_force_.data(), f, scale); }
+  void add_forces(double* f, double scale) const { dense_.add_forces(node_force_.data(), f, scale); }
 
   double penalty_energy() const { return e_penalty_; }   ///< U of all couples at the last update [J]
   double spring_energy() const { return e_spring_; }     ///< friction springs at the last update [J]
@@ -222,7 +223,7 @@ class Driver : public core::ForceTerm {
     const bool coh = cie_ && cie_->n_cie > 0;
     update(s.x, s.v_half, s.dt, s.t, coh ? cie_->broken.data() : nullptr, coh ? cie_->n_cie : 0, coh ? cie_->softened.data() : nullptr);
   }
-  core::GatherView forces() const override { return {&gather_, slot_force_.data(), 1.0}; }
+  core::GatherView forces() const override { return {&dense_, node_force_.data(), 1.0}; }
   core::TermEnergy energy() const override { return {platen_work(), stored_energy(), 0.0, friction_dissipation()}; }
   void begin(const core::StepState&) override { reset_work(); }
   void save(core::Archive& a) const override {
@@ -291,6 +292,8 @@ class Driver : public core::ForceTerm {
     }
     for (double* v : {&e_friction_, &e_penalty_, &e_spring_}) a.get(*v);
     a.get(stats);
+    build_dense_gather();  // derived from the gather table and the slots
+    scatter_forces();
   }
   double friction_dissipation() const { return e_friction_; }  ///< cumulative [J]
   double platen_work() const {
@@ -407,6 +410,11 @@ class Driver : public core::ForceTerm {
   std::vector<double> p_res_, p_normal_;     // [platen pair][3], [platen pair]: force of the platen on the tet
   // Force slots: tet-tet q -> slots 8q..8q+7 (a's nodes, then b's); platen pair r -> 8 n_pairs + 4r + k.
   std::vector<double> slot_force_;
+  std::vector<double> box_, plane_;  // per-step element bounds (element_bounds), not state
+  core::SlotGather dense_;             // one slot per node with contact slots, over node_force_
+  std::vector<std::int32_t> dense_nodes_, touched_;
+  std::vector<double> node_force_;     // [node*3] the contact forces of the last update
+  std::vector<std::uint8_t> node_touched_;
   core::SlotGather gather_;  // node -> force slots
   std::shared_ptr<const cohesive::Elements> cie_;
   std::vector<Eigen::Vector3d> u_now_, du_platen_;
@@ -497,16 +505,9 @@ class Driver : public core::ForceTerm {
     // Node -> slot table (counting sort; slots increasing within a node).
     const std::size_t n_tt = pairs_.size(), n_pp = ppairs_.size();
     const std::size_t n_slots = 8 * n_tt + 4 * n_pp;
-    auto slot_node = [&](std::size_t s) -> std::int32_t {
-      if (s < 8 * n_tt) {
-        const CandidatePair& p = pairs_[s / 8];
-        const std::size_t k = s % 8;
-        return topo.elem_nodes[4 * static_cast<std::size_t>(k < 4 ? p.i : p.j) + (k % 4)];
-      }
-      const std::size_t r = (s - 8 * n_tt) / 4, k = (s - 8 * n_tt) % 4;
-      return topo.elem_nodes[4 * static_cast<std::size_t>(ppairs_[r].elem) + k];
-    };
-    gather_.build(topo.n_nodes, n_slots, slot_node, [](std::size_t s) { return 3 * s; }, [](std::size_t) { return true; });
+    gather_.build(topo.n_nodes, n_slots, [&](std::size_t s) { return slot_node(s); }, [](std::size_t s) { return 3 * s; },
+                  [](std::size_t) { return true; });
+    build_dense_gather();
     slot_force_.assign(3 * n_slots, 0.0);
     const std::size_t nq = n_tt + n_pp;
     q_energy_.assign(nq, 0.0);
@@ -522,10 +523,119 @@ class Driver : public core::ForceTerm {
     dirty_ = false;
   }
 
+  // Node of slot s: slots 8q..8q+7 are tet pair q's (element i's nodes, then j's), then 4 per
+  // tet-platen pair.
+  std::int32_t slot_node(std::size_t s) const {
+    const std::size_t n_tt = pairs_.size();
+    if (s < 8 * n_tt) {
+      const CandidatePair& p = pairs_[s / 8];
+      const std::size_t k = s % 8;
+      return topo.elem_nodes[4 * static_cast<std::size_t>(k < 4 ? p.i : p.j) + (k % 4)];
+    }
+    const std::size_t r = (s - 8 * n_tt) / 4, k = (s - 8 * n_tt) % 4;
+    return topo.elem_nodes[4 * static_cast<std::size_t>(ppairs_[r].elem) + k];
+  }
+
+  // The solver gathers the contact forces from node_force_, one slot per node that has contact
+  // slots: after every narrow phase, the couples in contact (a few of the candidates) add their
+  // slots there in slot order, so each node's sum is the slot gather's (whose other slots are
+  // zero) without reading the idle candidates' slots every step.
+  void build_dense_gather() {
+    dense_nodes_.clear();
+    for (std::ptrdiff_t n = 0; n < topo.n_nodes; ++n)
+      if (gather_.has_slots(n)) dense_nodes_.push_back(static_cast<std::int32_t>(n));
+    dense_.build(topo.n_nodes, dense_nodes_.size(), [&](std::size_t k) { return dense_nodes_[k]; },
+                 [&](std::size_t k) { return 3 * static_cast<std::size_t>(dense_nodes_[k]); }, [](std::size_t) { return true; });
+    node_force_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);
+    node_touched_.assign(static_cast<std::size_t>(topo.n_nodes), 0);
+    touched_.clear();
+  }
+  void scatter_forces() {
+    for (const std::int32_t n : touched_) {
+      for (int d = 0; d < 3; ++d) node_force_[3 * static_cast<std::size_t>(n) + d] = 0.0;
+      node_touched_[static_cast<std::size_t>(n)] = 0;
+    }
+    touched_.clear();
+    const std::size_t n_tt = pairs_.size(), nq = q_touch_.size();
+    for (std::size_t q = 0; q < nq; ++q) {
+      if (!q_touch_[q]) continue;
+      const std::size_t first = q < n_tt ? 8 * q : 8 * n_tt + 4 * (q - n_tt), n_slot = q < n_tt ? 8 : 4;
+      for (std::size_t s = first; s < first + n_slot; ++s) {
+        const std::int32_t n = slot_node(s);
+        double* o = &node_force_[3 * static_cast<std::size_t>(n)];
+        const double* f = &slot_force_[3 * s];
+        o[0] += f[0];
+        o[1] += f[1];
+        o[2] += f[2];
+        if (!node_touched_[static_cast<std::size_t>(n)]) {
+          node_touched_[static_cast<std::size_t>(n)] = 1;
+          touched_.push_back(n);
+        }
+      }
+    }
+  }
+
+  // Once per step, for every active element at x: its bounding box and its four face planes
+  // (outward unit normal n_f, offset n_f . x on the face). Most candidate pairs of a sweep do not
+  // touch: two boxes, then the face planes with the other element's nodes, reject them for a
+  // fraction of tet_tet_contact's cost. Both tests only reject pairs that tet_tet_contact rejects
+  // too (its box test with the same comparisons; a node farther than kPlaneMargin x the
+  // element's extent outside a face plane has a barycentric far below its touch tolerance), so
+  // the results are the same. A flat element's planes are NaN and reject nothing.
+  static constexpr double kPlaneMargin = 1e-9;
+  void element_bounds(const double* x) {
+    box_.resize(6 * static_cast<std::size_t>(topo.n_elems));
+    plane_.resize(17 * static_cast<std::size_t>(topo.n_elems));
+    const std::ptrdiff_t na = static_cast<std::ptrdiff_t>(topo.active.size());
+#pragma omp parallel for schedule(static) if (na > 4096)
+    for (std::ptrdiff_t k = 0; k < na; ++k) {
+      const std::int32_t e = topo.active[static_cast<std::size_t>(k)];
+      const Mat34 y = gather(x, e);
+      double* b = &box_[6 * static_cast<std::size_t>(e)];
+      double extent = 0.0;
+      for (int d = 0; d < 3; ++d) {
+        b[d] = y.row(d).minCoeff();
+        b[3 + d] = y.row(d).maxCoeff();
+        extent = std::max(extent, b[3 + d] - b[d]);
+      }
+      double* pl = &plane_[17 * static_cast<std::size_t>(e)];
+      for (int f = 0; f < 4; ++f) {
+        const Eigen::Vector3d a = y.col((f + 1) % 4), u = y.col((f + 2) % 4) - a, w = y.col((f + 3) % 4) - a;
+        Eigen::Vector3d n = u.cross(w);
+        n /= n.norm();  // NaN for a flat face: its tests are false
+        if (n.dot(y.col(f) - a) > 0.0) n = -n;
+        pl[4 * f] = n.x();
+        pl[4 * f + 1] = n.y();
+        pl[4 * f + 2] = n.z();
+        pl[4 * f + 3] = n.dot(a);
+      }
+      pl[16] = kPlaneMargin * extent;
+    }
+  }
+  bool boxes_apart(std::int32_t i, std::int32_t j) const {
+    const double* a = &box_[6 * static_cast<std::size_t>(i)];
+    const double* b = &box_[6 * static_cast<std::size_t>(j)];
+    for (int d = 0; d < 3; ++d)
+      if (!(a[3 + d] > b[d] && b[3 + d] > a[d])) return true;
+    return false;
+  }
+  /// All four nodes of y outside one face plane of element e (by more than its margin).
+  bool outside_a_face(std::int32_t e, const Mat34& y) const {
+    const double* pl = &plane_[17 * static_cast<std::size_t>(e)];
+    for (int f = 0; f < 4; ++f) {
+      const double* P = pl + 4 * f;
+      bool all = true;
+      for (int k = 0; k < 4 && all; ++k) all = P[0] * y(0, k) + P[1] * y(1, k) + P[2] * y(2, k) - P[3] > pl[16];
+      if (all) return true;
+    }
+    return false;
+  }
+
   void narrow_phase(const double* x, const double* v, double dt) {
     const std::ptrdiff_t n_tt = static_cast<std::ptrdiff_t>(pairs_.size());
     const std::ptrdiff_t nq = n_tt + static_cast<std::ptrdiff_t>(ppairs_.size());
     std::size_t degenerate = 0;
+    element_bounds(x);
 #pragma omp parallel for schedule(dynamic, 256) reduction(+ : degenerate) if (nq > 64)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {
       if (q < n_tt) {
@@ -535,6 +645,7 @@ class Driver : public core::ForceTerm {
       }
     }
     stats.degenerate += degenerate;
+    scatter_forces();
   }
 
   // No contact for couple q: release its spring, clear its slots and values. A couple that was
@@ -554,7 +665,15 @@ class Driver : public core::ForceTerm {
     const CandidatePair& p = pairs_[q];
     double* slots = &slot_force_[24 * q];
     FrictionState& fs = fric_[q];
+    if (boxes_apart(p.i, p.j)) {
+      no_contact(q, fs, kt_pair(p), slots, 24);
+      return 0;
+    }
     const Mat34 xa = gather(x, p.i), xb = gather(x, p.j);
+    if (outside_a_face(p.i, xb) || outside_a_face(p.j, xa)) {
+      no_contact(q, fs, kt_pair(p), slots, 24);
+      return 0;
+    }
     const TetPairResult r = tet_tet_contact(xa, xb, params.eps_p);
     if (!r.in_contact || r.degenerate) {
       no_contact(q, fs, kt_pair(p), slots, 24);
