@@ -252,3 +252,22 @@ def make_solver(model: BulkModel, dt: float, cohesive=None, contact=None, extra=
         if t is not None and t.kernel is not None:
             solver.add_term(t.kernel)
     return solver
+
+
+def with_mass_scaling(model: BulkModel, omega2_cap: float) -> tuple[BulkModel, float]:
+    """Selective mass scaling: every element whose bound omega_e^2 exceeds ``omega2_cap`` gets
+    its own lumped masses multiplied by omega_e^2 / omega2_cap, so that no element bound is above
+    the cap (omega^2 scales as 1/m) and, by Irons' theorem, neither is the assembled bulk's. The
+    nodal masses gain the added element masses. For preparation runs only (packing): the few
+    sliver elements of a coarse hull mesh no longer set the step. Returns the model and the added
+    mass as a fraction of the total."""
+    if not omega2_cap > 0:
+        raise ConfigError(f"mass scaling: the cap of omega^2 must be positive, got {omega2_cap}")
+    if model.layout.broken:
+        raise ConfigError("mass scaling: for a continuous layout only (the packing mesh)")
+    factor = np.maximum(1.0, model.omega2_elements / omega2_cap)
+    element_mass = model.element_mass * factor[:, None]
+    mass = model.mass.copy()
+    np.add.at(mass, model.layout.cell_nodes, element_mass - model.element_mass)
+    added = float(mass.sum() - model.mass.sum()) / float(model.mass.sum())
+    return _bulk_on_layout(model.particles, model.layout, mass, element_mass, model.material, model.bulk_viscosity), added

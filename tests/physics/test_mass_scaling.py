@@ -1,0 +1,71 @@
+"""Selective mass scaling (fdem.physics.bulk.with_mass_scaling), used by the packing run: after
+scaling no element bound omega_e^2 exceeds the cap, the nodal masses gain exactly the added
+element masses, and the assembled system's highest frequency (dense eigen-solve of M^-1 K, K by
+central differences of the C++ internal force) stays below the cap (Irons' theorem) while it
+was above it before: the critical step grows by the factor the cap promises."""
+import numpy as np
+import pytest
+import scipy.linalg
+
+from fdem.errors import ConfigError
+from fdem.geometry import meshing, polyhedra
+from fdem.physics.bulk import build_bulk_model, with_mass_scaling
+
+MATERIAL = {"law": "neo-hookean", "E": 1e7, "nu": 0.2, "rho": 2700.0}
+
+
+@pytest.fixture(scope="module")
+def hull_model():
+    # one coarse hull mesh, as the packing meshes them: a few slivers set its step
+    hull = polyhedra.random_hulls([0.015], np.random.default_rng(4))[0]
+    particles = meshing.generate_polyhedra([hull], [(np.eye(3), np.zeros(3))], 1.0, order=1, h_relative=True)
+    return build_bulk_model(particles, 1, MATERIAL, broken=False)
+
+
+def highest_omega2(model, mass):
+    X = model.layout.X
+    n = X.size
+    K = np.empty((n, n))
+    h = 1e-9
+    for i in range(n):  # K by central differences at the reference state (linear there)
+        xp, xm = X.copy().ravel(), X.copy().ravel()
+        xp[i] += h
+        xm[i] -= h
+        K[:, i] = (model.bulk.internal_force(xp.reshape(X.shape)).ravel() - model.bulk.internal_force(xm.reshape(X.shape)).ravel()) / (2 * h)
+    K = 0.5 * (K + K.T)
+    m = np.repeat(mass, 3)
+    return float(scipy.linalg.eigh(K, np.diag(m), eigvals_only=True).max())
+
+
+def test_no_element_above_the_cap_and_the_mass_added_is_the_element_masses(hull_model):
+    m0 = hull_model
+    cap = float(np.quantile(m0.omega2_elements, 0.5))
+    m1, added = with_mass_scaling(m0, cap)
+    assert m1.omega2_elements.max() <= cap * (1 + 1e-12)
+    kept = m0.omega2_elements <= cap
+    assert np.array_equal(m1.omega2_elements[kept], m0.omega2_elements[kept])  # the others untouched
+    extra = float((m1.element_mass - m0.element_mass).sum())
+    assert extra > 0
+    assert m1.mass.sum() - m0.mass.sum() == pytest.approx(extra, rel=1e-12)
+    assert added == pytest.approx(extra / m0.mass.sum(), rel=1e-12)
+
+
+def test_assembled_highest_frequency_drops_below_the_cap(hull_model):
+    m0 = hull_model
+    w2_before = highest_omega2(m0, m0.mass)
+    cap = float(np.quantile(m0.omega2_elements, 0.5))
+    assert w2_before > cap  # the slivers do set the step
+    assert w2_before <= m0.omega2_elements.max() * (1 + 1e-6)  # Irons' bound holds before
+    m1, _ = with_mass_scaling(m0, cap)
+    w2_after = highest_omega2(m1, m1.mass)
+    assert w2_after <= cap * (1 + 1e-6)
+    print(f"[measured] {m0.n_cells} tets: omega_max^2 {w2_before:.3e} -> {w2_after:.3e} 1/s^2 (cap {cap:.3e}); "
+          f"critical step x{np.sqrt(w2_before / w2_after):.2f}")
+
+
+def test_bad_cap_and_broken_layout_are_refused(hull_model):
+    with pytest.raises(ConfigError, match="positive"):
+        with_mass_scaling(hull_model, 0.0)
+    broken = build_bulk_model(hull_model.particles, 1, MATERIAL, broken=True)
+    with pytest.raises(ConfigError, match="continuous"):
+        with_mass_scaling(broken, 1.0)
