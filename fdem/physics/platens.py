@@ -148,6 +148,21 @@ class Platens(Term):
         ts, us, v_after = platen_path(np.asarray(velocity, dtype=float), ramp, math.inf)
         self.driver.set_platen_path(self.get(name).index, t + ts, u0[None, :] + us, v_after)
 
+    def move_to(self, name: str, t: float, target, speed: float, start=None) -> float:
+        """From time t on, the platen moves at constant `speed` [m/s] in a straight line from its
+        displacement at the last update (or `start`) to the displacement `target` [m] and stops
+        there exactly; returns the time of arrival."""
+        u0 = np.asarray(self.state(name)["displacement"] if start is None else start, dtype=float)
+        u1 = np.asarray(target, dtype=float)
+        if not speed > 0:
+            raise ConfigError(f"platen {name}: the speed must be positive, got {speed}")
+        t1 = t + float(np.linalg.norm(u1 - u0)) / speed
+        if not t1 > t:  # already there
+            self.hold(name, t, at=u1)
+            return t
+        self.driver.set_platen_path(self.get(name).index, np.array([t, t1]), np.vstack([u0, u1]), np.zeros(3))
+        return t1
+
     def servo(self, name: str, target_force: float, gain: float, vmax: float, stop: float = math.inf) -> None:
         """Stress control: the platen moves along its normal at gain (target - N), at most vmax,
         and advances no further than a displacement `stop` [m] along its normal."""

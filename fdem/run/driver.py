@@ -278,6 +278,8 @@ class Run:
                 self.stage, self.stage_index = stage, k
                 resumed = resume is not None and k == first and resume.get("started_at") is not None
                 skip_round = resumed and bool(resume.get("skip_round"))
+                if not resumed and stage.skip is not None and stage.skip(self):
+                    continue
                 if not resumed:
                     if k > first or resume is None:
                         if between_stages is not None and k > 0:

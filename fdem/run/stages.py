@@ -52,6 +52,8 @@ class Stage:
               an action ends it (then ``max_steps`` bounds it)
     actions   its own actions, after the run's
     enter     fn(run) at its start (change loads, platen motion, ...); ``exit`` at its end
+    skip      fn(run) -> bool, asked when the stage would begin: True skips it (no enter, no
+              step, no exit), e.g. a repeat of a cycle whose aim an earlier one reached
     """
     name: str
     steps: int | None = None
@@ -60,6 +62,7 @@ class Stage:
     actions: list = field(default_factory=list)
     enter: Callable | None = None
     exit: Callable | None = None
+    skip: Callable | None = None
 
     def length(self, dt: float) -> int | None:
         if self.steps is not None:
