@@ -9,10 +9,13 @@ off" during it): the packing mesh is coarse and unbreakable, the particles softe
 stronger and the motion damped, so that it takes thousands rather than millions of steps. Only
 the final geometry counts: each particle's placement is the best-fit rigid motion of its nodes.
 
-Protocol (stages of a Run): settle (gravity, until the kinetic energy has decayed), compact
+Protocol (stages of a Run): settle (gravity, until the kinetic energy has decayed); compact
 (the top platen comes down at constant speed until the void ratio reaches its target, or the
-platen stress reaches packing.compaction_stress: then the void ratio reached is reported),
-rest (platen held, until E_k/W is small).
+platen stress reaches packing.compaction_stress: then the void ratio reached is reported); rest
+(gravity off, the platen held: an unjammed frictionless packing rearranges until its contacts
+carry almost nothing); unload, only if it is still jammed (the top platen under stress control
+at a small stress until quiet). Selective mass scaling on the few sliver elements of the coarse
+hull meshes keeps them from setting the step.
 """
 
 from __future__ import annotations
@@ -96,28 +99,32 @@ SAMPLE = Section({
 }, doc="The granular sample (fdem.experiments.sample): particles, sizes, container.", validate=_check_sample)
 
 PACKING = Section({
-    "h_relative": Param(0.6, "-", "element size of the coarse packing mesh / d_eq (4-node tets, unbreakable)", interval(0.05, 2.0),
-                        "ours: packing is preparation"),
+    "h_relative": Param(1.0, "-", "element size of the coarse packing mesh / d_eq (4-node tets, unbreakable)", interval(0.05, 2.0),
+                        "ours: ~20 tets per hull, its facets exactly; 4x fewer tets and a 2.4x larger step than 0.6 (tiny)"),
     "E": Param(1e7, "Pa", "Young's modulus of the particles while packing (softer: larger steps)", positive,
                "ours: the contact overlap at the compaction stress stays < 1e-3 of the element size"),
     "nu": Param(0.2, "-", "Poisson's ratio while packing", interval(-1.0, 0.5, True, True)),
     "penalty_ratio": Param(2.0, "-", "contact penalty eps_p / E while packing (the wall's and platens' follow)", positive,
                            "ours: a larger step; the overlap at the compaction stress stays ~1e-3 of h"),
     "rho": Param(2700.0, "kg/m^3", "density while packing", positive, "the grains' (material.rho)"),
-    "gravity": Param(98.1, "m/s^2", "gravity while packing (downward)", positive,
-                     "ours: 10 g, a short fall at a slow impact speed (the contact overlaps grow with the impact)"),
-    "damping": Param(100.0, "1/s", "mass-proportional damping while packing", nonnegative, "ours: terminal speed g/c ~ 1 m/s"),
+    "gravity": Param(400.0, "m/s^2", "gravity while packing (downward)", positive,
+                     "ours: ~40 g, a short fall at a moderate impact speed (the contact overlaps grow with the impact)"),
+    "damping": Param(100.0, "1/s", "mass-proportional damping while packing", nonnegative, "ours: terminal speed g/c ~ 4 m/s"),
     "friction": Param(0.0, "-", "inter-particle friction while packing", nonnegative, "paper Sect. 4.1: 0"),
-    "platen_speed": Param(0.5, "m/s", "speed of the top platen while compacting", positive, "ours"),
+    "platen_speed": Param(1.0, "m/s", "speed of the top platen while compacting (it stops at the target height)", positive, "ours"),
     "compaction_stress": Param(5e4, "Pa", "stop compacting at this platen stress if the void ratio is not reached", positive,
                                "ours: a small container packs looser at its wall"),
-    "rest_speed": Param(1e-3, "m/s", "at rest: the rms node speed sqrt(2 E_k / M) below this", positive, "ours"),
-    "rest_stress": Param(200.0, "Pa", "unloading: gravity off, the top platen held at this stress until the contacts have "
-                         "relaxed", positive, "ours"),
-    "unload_gain": Param(2.5e-5, "m/(s Pa)", "stress-control gain of the top platen while unloading: v = gain x stress error",
+    "rest_speed": Param(2e-3, "m/s", "at rest: the rms node speed sqrt(2 E_k / M) below this", positive, "ours"),
+    "rest_stress": Param(200.0, "Pa", "relaxation: gravity off, the top platen under stress control at this stress until "
+                         "the contacts have relaxed", positive, "ours"),
+    "unload_gain": Param(1e-4, "m/(s Pa)", "stress-control gain of the top platen while relaxing: v = gain x stress error",
                          positive, "ours"),
-    "unload_speed": Param(0.05, "m/s", "speed limit of the top platen while unloading", positive, "ours"),
-    "settle_speed": Param(0.05, "m/s", "settling ends when the rms node speed sqrt(2 E_k / M) is below this", positive, "ours"),
+    "unload_speed": Param(0.05, "m/s", "speed limit of the top platen while relaxing", positive, "ours"),
+    "settle_speed": Param(0.2, "m/s", "settling ends when the rms node speed sqrt(2 E_k / M) is below this", positive,
+                          "ours: the compaction that follows rearranges the grains anyway"),
+    "mass_scaling_quantile": Param(0.95, "-", "selective mass scaling: elements whose bound omega_e^2 exceeds this quantile "
+                                   "of all elements' get mass added down to it (fdem.physics.bulk.with_mass_scaling); 1 = off",
+                                   interval(0.5, 1.0), "ours: the coarse hull meshes' slivers no longer set the step"),
     "clearance": Param(1e-6, "m", "after packing, particles that overlap (or come closer than this to each other, the wall "
                        "or the platens) are shrunk about their centroids until they do not (fdem.samples.separation)",
                        nonnegative, "ours: the soft packing contact leaves overlaps that the real stiffness would not"),
@@ -180,6 +187,9 @@ class Packer:
         self.particles = generate_polyhedra(hulls, packing.placements, p["h_relative"], order=1, h_relative=True)
         material = {"law": "neo-hookean", "E": p["E"], "nu": p["nu"], "rho": p["rho"]}
         model = bulk_mod.build_bulk_model(self.particles, 1, material, broken=False)
+        self.added_mass = 0.0
+        if p["mass_scaling_quantile"] < 1:
+            model, self.added_mass = bulk_mod.with_mass_scaling(model, float(np.quantile(model.omega2_elements, p["mass_scaling_quantile"])))
         X = model.layout.X
         top = float(X[:, 2].max()) + s["gap"]
         platens = {"bottom": {**PLATEN.defaults(), "at": "point", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
@@ -196,7 +206,9 @@ class Packer:
         self.model, self.contact, self.wall = model, contact, wall
         self.mass = float(np.sum(model.mass))
         self.cells_of = [np.flatnonzero(self.particles.particle_of_cell == i) for i in range(len(hulls))]
-        self.outcome = "target void ratio reached"
+        self.outcome = "not compacted"
+        self.jammed = False  # the rested packing still carries load: it is unloaded
+        self.settled_below_target = False
         self.stage_end = {}
 
     # --- measurements --------------------------------------------------------------------------
@@ -223,11 +235,19 @@ class Packer:
 
     # --- the protocol ----------------------------------------------------------------------------
     def stages(self) -> list[Stage]:
+        """settle; compact (to the target void ratio or the compaction stress); rest (gravity off,
+        the top platen held, until at rest: a frictionless packing that is not jammed at this
+        height rearranges until its contacts carry (almost) nothing); unload, only if the rested
+        packing still carries more than twice the rest stress on the top platen or the wall (it
+        is jammed: the target is denser than the protocol reaches): the top platen under stress
+        control at the rest stress until quiet, and the void ratio reached is reported."""
         p = self.cfg["packing"]
         dt = self.run.dt
         check = max(1, int(round(p["check_interval"] / dt)))
         max_steps = int(math.ceil(p["max_time"] / dt))
         min_steps = 20 * check  # let the motion start before testing for rest
+        area = math.pi * self.radius ** 2
+        limit = 2 * p["rest_stress"]
 
         def settled(run):
             if run.step - self.stage_start >= min_steps and self.rms_speed() < p["settle_speed"]:
@@ -236,14 +256,23 @@ class Packer:
         def start_compaction(run):
             self.stage_start = run.step
             # the top platen comes down to just above the highest particle, then moves at constant speed
-            z_top = float(np.asarray(run.solver.x)[:, 2].max()) + self.cfg["sample"]["gap"]
+            # then down at constant speed to the target height exactly, unless the compaction stress
+            # stops it first; a settled column lower than the target height has the platen put at it
+            self.z_target = self.V_s * (1 + self.target_e) / area
+            z_top = max(float(np.asarray(run.solver.x)[:, 2].max()) + self.cfg["sample"]["gap"], self.z_target)
             u = np.asarray(self.platens.state("top")["displacement"], dtype=float)
             u[2] -= self.top_z() - z_top
-            self.platens.move("top", run.solver.time, [0.0, 0.0, -p["platen_speed"]], ramp=0.0, start=u)
+            if z_top > self.z_target:
+                target = u - np.array([0.0, 0.0, z_top - self.z_target])
+                self.platens.move_to("top", run.solver.time, target, p["platen_speed"], start=u)
+            else:
+                self.platens.hold("top", run.solver.time, at=u)
+                self.settled_below_target = True
 
         def compacted(run):
-            if self.void_ratio() <= self.target_e:
-                self.outcome = "target void ratio reached"
+            if self.top_z() <= self.z_target * (1 + 1e-12):
+                self.outcome = ("target void ratio reached" if not self.settled_below_target else
+                                "settled below the target height: the top platen was put at it")
             elif self.top_stress() >= p["compaction_stress"]:
                 self.outcome = f"compaction stress {p['compaction_stress']:.3g} Pa reached before the target void ratio"
             else:
@@ -251,39 +280,48 @@ class Packer:
             self.platens.hold("top", run.solver.time)
             run.end_stage(self.outcome)
 
-        def start_unloading(run):
-            # gravity off. At the target height the platen stays where it is; jammed before it
-            # (the compaction stress reached), the top platen goes under stress control at a small
-            # stress and the sample expands until its contacts have unloaded and relaxed
+        def start_rest(run):
             self.stage_start = run.step
-            run.solver.set_loads(np.zeros((run.model.layout.n_nodes, 3)))
-            self.jammed = self.outcome != "target void ratio reached"
-            if self.jammed:
-                area = math.pi * self.radius ** 2
-                self.platens.servo("top", p["rest_stress"] * area, p["unload_gain"] / area, p["unload_speed"])
+            run.solver.set_loads(np.zeros((run.model.layout.n_nodes, 3)))  # gravity off
 
         def rested(run):
-            quiet = not self.jammed or (abs(self.top_stress() - p["rest_stress"]) < p["rest_stress"]
-                                        and self.wall_pressure() < 2 * p["rest_stress"])
+            if run.step - self.stage_start >= min_steps and self.rms_speed() < p["rest_speed"]:
+                self.jammed = self.top_stress() > limit or self.wall_pressure() > limit
+                run.end_stage("at rest, jammed" if self.jammed else "at rest")
+
+        def start_unloading(run):
+            self.stage_start = run.step
+            self.platens.servo("top", p["rest_stress"] * area, p["unload_gain"] / area, p["unload_speed"])
+
+        def unloaded(run):
+            quiet = abs(self.top_stress() - p["rest_stress"]) < p["rest_stress"] and self.wall_pressure() < limit
             if run.step - self.stage_start >= min_steps and quiet and self.rms_speed() < p["rest_speed"]:
                 self.platens.hold("top", run.solver.time)
-                run.end_stage("at rest")
+                if self.outcome == "target void ratio reached":
+                    self.outcome = "jammed at the target void ratio: unloaded to the rest stress"
+                run.end_stage("unloaded")
 
         def begin(run):
             self.stage_start = run.step
 
-        def mark(name):
+        def mark(name, bounded=True):
             def exit_(run):
+                if bounded and run.stop_reason == "":  # the stage's time bound, not its criterion, ended it
+                    self.outcome = f"{name} did not end within packing.max_time = {p['max_time']} s"
                 self.stage_end[name] = {"step": run.step, "time_s": run.solver.time, "void_ratio": self.void_ratio(),
+                                        "top_stress_Pa": self.top_stress(), "wall_pressure_Pa": self.wall_pressure(),
                                         "reason": run.stop_reason or "time bound"}
                 run.stop_reason = ""
             return exit_
 
-        return [Stage("settle", max_steps=max_steps, enter=begin, exit=mark("settle"), actions=[Every(check, settled, at_end=False)]),
+        # settling need not end (a time bound only stops it): compaction follows in any case
+        return [Stage("settle", max_steps=max_steps, enter=begin, exit=mark("settle", bounded=False),
+                      actions=[Every(check, settled, at_end=False)]),
                 Stage("compact", max_steps=max_steps, enter=start_compaction, exit=mark("compact"),
                       actions=[Every(check, compacted, at_end=False)]),
-                Stage("unload", max_steps=max_steps, enter=start_unloading, exit=mark("unload"),
-                      actions=[Every(check, rested, at_end=False)])]
+                Stage("rest", max_steps=max_steps, enter=start_rest, exit=mark("rest"), actions=[Every(check, rested, at_end=False)]),
+                Stage("unload", max_steps=max_steps, enter=start_unloading, exit=mark("unload"), skip=lambda run: not self.jammed,
+                      actions=[Every(check, unloaded, at_end=False)])]
 
     def placements(self) -> tuple[np.ndarray, np.ndarray, float]:
         """The final placement of every hull (the best-fit rigid motion of its nodes composed

@@ -4,7 +4,6 @@ predicates); the same seed gives the same sample.json bit for bit on one and on 
 short packing: each stage bounded in time); bad input is one clear error, exit 2, and no
 sample.json."""
 import json
-import os
 
 import numpy as np
 import pytest
@@ -29,15 +28,16 @@ def short(tmp_path_factory):
     return {t: (base / f"t{t}", make(base / f"t{t}", SHORT, t)) for t in (1, 2)}
 
 
-# 400,000-500,000 steps, 3.5-9 minutes on 2 cores (the unload's rest varies from packing to
-# packing): too long for the default suite; FDEM_SLOW_TESTS=1 runs it (README, "Tests")
-@pytest.mark.skipif(os.environ.get("FDEM_SLOW_TESTS") != "1", reason="slow (minutes): set FDEM_SLOW_TESTS=1")
-@pytest.mark.xfail(reason="a known defect (docs/sample.md, 'Measured'): held at the target height the packing stays "
-                   "compressed; on this code the overlaps left (177 um) need a 1.1 % shrink and e = 0.996", strict=False)
+# about 56,000 steps, under a minute on 2 cores: settle, compact to the target height, rest
 def test_tiny_preset_reaches_its_target_void_ratio_without_overlaps(tmp_path):
     folder = tmp_path / "tiny"
     summary = make(folder, TINY, 2)
     assert summary["outcome"] == "target void ratio reached"
+    assert [st["reason"] for st in summary["stages"].values()] == ["settled", "target void ratio reached", "at rest"]
+    assert summary["stages"]["rest"]["top_stress_Pa"] < 2 * 200.0  # unjammed: no unloading needed
+    # the top platen stops at the target height exactly (Platens.move_to), the rest keeps it there
+    assert summary["stages"]["compact"]["void_ratio"] == pytest.approx(summary["target_void_ratio"], rel=1e-12)
+    assert summary["void_ratio_packed"] == pytest.approx(summary["target_void_ratio"], rel=1e-12)
     assert summary["void_ratio"] == pytest.approx(summary["target_void_ratio"], rel=0.01)
     s = sample_mod.load(folder)
     assert len(s) == summary["n_particles"] >= 10
