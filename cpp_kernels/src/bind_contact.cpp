@@ -107,7 +107,7 @@ void bind_contact(py::module_ m) {
             out["pairs"] = s.pairs; out["platen_pairs"] = s.platen_pairs; out["touching"] = s.touching;
             out["touching_platen"] = s.touching_platen; out["active"] = s.active; out["searches"] = s.searches;
             out["updates"] = s.updates; out["degenerate"] = s.degenerate; out["t_search"] = s.t_search;
-            out["t_narrow"] = s.t_narrow; out["t_update"] = s.t_update;
+            out["t_narrow"] = s.t_narrow; out["t_update"] = s.t_update; out["exact_tests"] = d.exact_tests();
             return out;
           });
 

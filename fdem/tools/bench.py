@@ -298,6 +298,83 @@ def bench_contact(sizes=(1_000, 10_000), threads=(1, 2), steps: int = 0, log=pri
     return out
 
 
+def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=print) -> list[dict]:
+    """The packing model (fdem.experiments.sample.Packer: coarse unbreakable P1 hull meshes,
+    frictionless contact, bottom and top platens, the cylinder wall, gravity) on a packed sample
+    (default: the committed tests/data/tiny_sample): a dense packing at rest, so that the
+    contact set is the one a packing run ends with. After 200 warm-up steps, ``steps`` timed
+    steps (0 = 2000) on every thread count; the same steps without any contact term give the
+    bulk cost. Keys: steps_per_s, the per-step split (bulk_and_update, contact with its
+    broad_phase and narrow_phase parts, wall), fdem_contact_pair_steps_per_s,
+    contact_vs_bulk (contact time / bulk time per step: the issue's target is at most 1),
+    bitwise_identical_threads."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from fdem import config
+    from fdem.experiments import sample as sample_exp
+    from fdem.samples import sample as sample_mod
+
+    folder = Path(sample_dir) if sample_dir else Path(__file__).resolve().parents[2] / "tests" / "data" / "tiny_sample"
+    smp = sample_mod.load(folder)
+    cfg = config.load(sample_exp.SCHEMA, None, [f"sample.diameter={2 * smp.radius!r}"], 0)
+    n_steps = steps or 2000
+    warm = 200
+    out, states = [], {}
+    for nt in threads:
+        cfg["run"]["threads"] = nt
+        packer = sample_exp.Packer(cfg, smp.hulls, SimpleNamespace(placements=smp.placements), log=None)
+        run = packer.run
+        run.solver.advance(warm)
+        drv = packer.contact.driver
+        st0, ts0 = drv.stats(), dict(run.solver.term_seconds)
+        pairs, touching = [], []
+        t0 = time.perf_counter()
+        done = 0
+        while done < n_steps:
+            k = min(100, n_steps - done)
+            run.solver.advance(k)
+            done += k
+            st = drv.stats()
+            pairs.append(st["pairs"] + st["platen_pairs"])
+            touching.append(st["touching"] + st["touching_platen"])
+        t_step = (time.perf_counter() - t0) / n_steps
+        st1, ts1 = drv.stats(), dict(run.solver.term_seconds)
+        states[nt] = np.array(run.solver.x)
+        bulk_only = model_mod.make_solver(packer.model, run.dt)
+        bulk_only.set_velocity(np.asarray(run.solver.v))
+        bulk_only.initialise()
+        t0 = time.perf_counter()
+        bulk_only.advance(n_steps)
+        t_bulk = (time.perf_counter() - t0) / n_steps
+        per = {k: (ts1[k] - ts0.get(k, 0.0)) / n_steps for k in ts1}
+        t_contact = per.get("contact", 0.0)
+        r = {"case": "packed_sample", "order": 1, "cells": packer.model.n_cells, "particles": len(smp), "threads": nt,
+             "steps": n_steps, "dt_s": run.dt, "added_mass_fraction": packer.added_mass, "steps_per_s": 1.0 / t_step,
+             "time_per_step_s": t_step, "bulk_time_per_step_s": t_bulk,
+             "bulk_and_update_s": t_step - sum(per.values()), "contact_s": t_contact,
+             "broad_phase_s": (st1["t_search"] - st0["t_search"]) / n_steps,
+             "narrow_phase_s": (st1["t_narrow"] - st0["t_narrow"]) / n_steps, "wall_s": per.get("wall", 0.0),
+             "candidate_pairs_mean": float(np.mean(pairs)), "touching_mean": float(np.mean(touching)),
+             "exact_tests_mean": (st1["exact_tests"] - st0["exact_tests"]) / n_steps,
+             "searches": int(st1["searches"] - st0["searches"]),
+             "fdem_contact_pair_steps_per_s": float(np.mean(pairs)) / t_contact if t_contact > 0 else math.nan,
+             "contact_vs_bulk": t_contact / t_bulk}
+        out.append(r)
+    identical = all(np.array_equal(states[threads[0]], x) for x in states.values())
+    for r in out:
+        r["bitwise_identical_threads"] = identical
+        if log:
+            log(f"packed sample: {r['particles']} particles, {r['cells']} P1 tets, {r['threads']} thread(s): "
+                f"{r['steps_per_s']:.0f} steps/s (dt {r['dt_s']:.2e} s, added mass {100 * r['added_mass_fraction']:.2f} %); "
+                f"per step {1e6 * r['time_per_step_s']:.0f} us = bulk+update {1e6 * r['bulk_and_update_s']:.0f}, contact "
+                f"{1e6 * r['contact_s']:.0f} (broad {1e6 * r['broad_phase_s']:.0f}, narrow {1e6 * r['narrow_phase_s']:.0f}), "
+                f"wall {1e6 * r['wall_s']:.0f}; {r['candidate_pairs_mean']:.0f} candidate pairs, {r['exact_tests_mean']:.0f} "
+                f"past the box and plane tests, {r['touching_mean']:.0f} touching, {r['fdem_contact_pair_steps_per_s']:.3e} pair-steps/s; contact / bulk {r['contact_vs_bulk']:.2f}; "
+                f"identical across threads: {identical}")
+    return out
+
+
 def add_parser(sub, common=None) -> None:
     p = sub.add_parser("bench", help="benchmark of the kernels against a dolfinx/UFL loop")
     p.add_argument("--json", action="store_true", help="one JSON object per case on stdout")
@@ -308,6 +385,8 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("--no-dolfinx", action="store_true", help="skip the dolfinx reference loop")
     p.add_argument("--no-cohesive", action="store_true", help="skip the cohesive-element benchmark")
     p.add_argument("--no-contact", action="store_true", help="skip the contact benchmark")
+    p.add_argument("--no-packed-sample", action="store_true", help="skip the packed-sample benchmark")
+    p.add_argument("--sample", default=None, help="sample folder of the packed-sample case (default: tests/data/tiny_sample)")
     p.set_defaults(func=_command)
 
 
@@ -317,6 +396,8 @@ def _command(args) -> int:
     results = run_bench(sizes=args.sizes, orders=args.orders, threads=args.threads, steps=args.steps,
                         dolfinx=not args.no_dolfinx, log=None if args.json else print,
                         cohesive=not args.no_cohesive, contact=not args.no_contact)
+    if not args.no_packed_sample:
+        results += bench_packed_sample(args.sample, threads=args.threads, steps=args.steps, log=None if args.json else print)
     if args.json:
         for r in results:
             print(json.dumps(r))

@@ -296,6 +296,8 @@ class Driver : public core::ForceTerm {
     scatter_forces();
   }
   double friction_dissipation() const { return e_friction_; }  ///< cumulative [J]
+  /// Tet pairs that passed the box and face-plane tests into tet_tet_contact since set-up.
+  std::size_t exact_tests() const { return exact_tests_; }
   double platen_work() const {
     double w = 0.0;
     for (const Platen& p : platens) w += p.work;
@@ -415,6 +417,7 @@ class Driver : public core::ForceTerm {
   std::vector<std::int32_t> dense_nodes_, touched_;
   std::vector<double> node_force_;     // [node*3] the contact forces of the last update
   std::vector<std::uint8_t> node_touched_;
+  std::size_t exact_tests_ = 0;        // tet pairs that reached tet_tet_contact, cumulative (not state)
   core::SlotGather gather_;  // node -> force slots
   std::shared_ptr<const cohesive::Elements> cie_;
   std::vector<Eigen::Vector3d> u_now_, du_platen_;
@@ -634,17 +637,20 @@ class Driver : public core::ForceTerm {
   void narrow_phase(const double* x, const double* v, double dt) {
     const std::ptrdiff_t n_tt = static_cast<std::ptrdiff_t>(pairs_.size());
     const std::ptrdiff_t nq = n_tt + static_cast<std::ptrdiff_t>(ppairs_.size());
-    std::size_t degenerate = 0;
+    std::size_t degenerate = 0, exact = 0;
     element_bounds(x);
-#pragma omp parallel for schedule(dynamic, 256) reduction(+ : degenerate) if (nq > 64)
+#pragma omp parallel for schedule(dynamic, 256) reduction(+ : degenerate, exact) if (nq > 64)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {
       if (q < n_tt) {
-        degenerate += tet_pair(x, v, dt, static_cast<std::size_t>(q));
+        const int r = tet_pair(x, v, dt, static_cast<std::size_t>(q));  // bit 0: degenerate, bit 1: exact test run
+        degenerate += static_cast<std::size_t>(r & 1);
+        exact += static_cast<std::size_t>(r >> 1);
       } else {
         platen_pair(x, v, dt, static_cast<std::size_t>(q - n_tt), static_cast<std::size_t>(q));
       }
     }
     stats.degenerate += degenerate;
+    exact_tests_ += exact;
     scatter_forces();
   }
 
@@ -677,7 +683,7 @@ class Driver : public core::ForceTerm {
     const TetPairResult r = tet_tet_contact(xa, xb, params.eps_p);
     if (!r.in_contact || r.degenerate) {
       no_contact(q, fs, kt_pair(p), slots, 24);
-      return r.degenerate ? 1 : 0;
+      return r.degenerate ? 3 : 2;
     }
     Mat34 fa = r.f_a, fb = r.f_b;
     const double mu = params.mu(pair_type(p));
@@ -705,7 +711,7 @@ class Driver : public core::ForceTerm {
     q_energy_[q] = r.energy;
     q_spring_[q] = spring;
     q_diss_[q] = diss;
-    return 0;
+    return 2;
   }
 
   void platen_pair(const double* x, const double* v, double dt, std::size_t r_idx, std::size_t q) {
