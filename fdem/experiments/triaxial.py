@@ -49,7 +49,7 @@ from fdem.physics.cohesive import COHESIVE
 from fdem.physics.contact import CONTACT
 from fdem.physics.membrane import MEMBRANE
 from fdem.physics.platens import PLATEN
-from fdem.physics.pressure import PressureLoad
+from fdem.physics.pressure import PressureLoad, shares_off
 from fdem.physics.term import Term
 from fdem.run import checkpoint as ckpt
 from fdem.run.driver import DAMPING, RUN, TIME, Run, set_threads
@@ -188,7 +188,14 @@ class TriaxialTest:
         contact = contact_mod.build_contact(model, particles, cfg["contact"], platens, cohesive, phi_f_deg=coh["phi_f_deg"])
         self.surface0 = membrane_mod.particle_surface_triangles(model, particles)
         mcontact = membrane_mod.build_membrane_contact(membrane, self.surface0, X, m)
-        pressure = PressureLoad(membrane.triangles, X, t["pressure"], ramp=t["pressure_ramp"], t_start=0.0, name="confining")
+        # the clamped end rings hand their share of the pressure to the nearest free membrane node:
+        # the sample gets p on its whole lateral surface (docs/triaxial.md, "Membrane ends")
+        # and p acts on the membrane's inner face (the sample's surface), not its larger mid-surface: a
+        # membrane that wrinkles rather than carry hoop compression would pass p (R_mid / R_inner) on
+        rings = np.concatenate([membrane.bottom, membrane.top])
+        apothem = self.radius * math.cos(math.pi / mesh.n_theta)
+        pressure = PressureLoad(membrane.triangles, X, t["pressure"], ramp=t["pressure_ramp"], t_start=0.0, name="confining",
+                                receivers=shares_off(membrane.triangles, X, rings), area_factor=(apothem - skin) / apothem)
         self.columns = _Columns(self)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
@@ -234,14 +241,17 @@ class TriaxialTest:
         A = V / H
         F_top = float(self.platens.state("top")["normal_force"])
         F_bot = float(self.platens.state("bottom")["normal_force"])
-        p_cell = float(self.pressure.kernel.current_pressure)
+        p_cell = self.pressure.current
         s1 = F_top / A
         x = np.asarray(self.solver.x)
         f = np.asarray(self.mcontact.kernel.node_forces())[self.n_part:]  # contact force on the membrane nodes
         xm = x[self.n_part:]
-        rr = np.hypot(xm[:, 0], xm[:, 1])
-        radial = float(np.sum((f[:, 0] * xm[:, 0] + f[:, 1] * xm[:, 1]) / np.maximum(rr, 1e-300)))
-        sigma_r = radial / max(A_lat, 1e-300)  # the push of the grains on the membrane = the membrane's on the grains
+        # the push of the grains on the membrane = the membrane's on the grains, as a mean stress on
+        # the inner face: sum f . x_horizontal = 2 sigma_r V for a uniform lateral stress on a prism
+        # (exact for the polygonal membrane, where radial projections at the nodes are not), with V
+        # the volume inside the mid-surface, on which the node forces act, over the area factor
+        moment = float(np.sum(f[:, 0] * xm[:, 0] + f[:, 1] * xm[:, 1]))
+        sigma_r = moment / max(2.0 * (V + self.skin * A_lat) * self.pressure.area_factor, 1e-300)
         ring_top = self.membrane.ring_force("top")
         ring_bot = self.membrane.ring_force("bottom")
         h_i, V_i = st["h_install"], st["V_install"] if st["V_install"] is not None else V
@@ -304,7 +314,7 @@ class TriaxialTest:
         def consolidate_check(run):
             self.follow_platens(run)
             self.update_surface()
-            p = float(self.pressure.kernel.current_pressure)
+            p = self.pressure.current
             V, _ = self.volume()
             area = V / self.height()
             self.platens.servo("top", p * area, self.servo_gain(), t["servo_speed"])

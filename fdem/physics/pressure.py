@@ -46,25 +46,38 @@ class PressureLoad(Term):
     ramp: float = 0.0
     t_start: float = 0.0
     name: str = "pressure"
+    receivers: np.ndarray | None = None  # (n, 3): the node taking each vertex's share (shares_off)
+    # The load is p x area_factor on the triangles: p on a surface area_factor times theirs (the
+    # membrane's inner face, which the sample touches, when the triangles are its mid-surface).
+    area_factor: float = 1.0
 
     def __post_init__(self):
         if not np.isfinite(self.pressure):
             raise ConfigError(f"pressure: must be finite, got {self.pressure}")
+        if not (np.isfinite(self.area_factor) and self.area_factor > 0):
+            raise ConfigError(f"pressure: the area factor must be positive, got {self.area_factor}")
+        rec = None if self.receivers is None else np.ascontiguousarray(self.receivers, dtype=np.int32)
         self.kernel = _kernels.loads.FollowerPressure(np.ascontiguousarray(self.triangles, dtype=np.int32),
-                                                      np.ascontiguousarray(self.X, dtype=float))
+                                                      np.ascontiguousarray(self.X, dtype=float), rec)
         self.set(self.pressure, self.ramp, self.t_start, p_from=0.0)
 
     def set(self, pressure: float, ramp: float, t_start: float, p_from: float | None = None) -> None:
         """A new target: from the current value (or p_from) to `pressure` over `ramp` from t_start."""
-        start = self.kernel.pressure(t_start) if p_from is None else p_from
-        self.kernel.set_ramp(t_start, start, pressure, ramp)
+        k = self.area_factor
+        start = self.kernel.pressure(t_start) if p_from is None else p_from * k
+        self.kernel.set_ramp(t_start, start, pressure * k, ramp)
         self.pressure = pressure
+
+    @property
+    def current(self) -> float:
+        """The pressure p at the last compute [Pa] (the kernel applies p x area_factor)."""
+        return float(self.kernel.current_pressure) / self.area_factor
 
     def volume(self, x: np.ndarray) -> float:
         return float(self.kernel.volume(np.ascontiguousarray(x)))
 
     def columns(self, run, e: dict) -> dict:
-        return {f"{self.name}_Pa": self.kernel.current_pressure, f"W_{self.name}_J": self.energy()["work"],
+        return {f"{self.name}_Pa": self.current, f"W_{self.name}_J": self.energy()["work"],
                 f"V_{self.name}_m3": self.volume(run.solver.x)}
 
     def summary(self, run, rows: list[dict]) -> dict:
@@ -72,3 +85,22 @@ class PressureLoad(Term):
 
     def describe(self) -> str:
         return f"pressure {self.pressure:.3e} Pa on {self.kernel.n_triangles} triangles"
+
+
+def shares_off(triangles: np.ndarray, X: np.ndarray, excluded) -> np.ndarray:
+    """Receivers for PressureLoad: each vertex of `triangles` takes its own share, except the
+    vertices in `excluded` (e.g. the membrane's clamped end rings), whose share goes to the
+    nearest (in X) vertex of the same triangle that is not excluded. The triangle's total load
+    is unchanged; it no longer ends in the clamps."""
+    tri = np.asarray(triangles, dtype=np.int64)
+    out = tri.copy()
+    ex = np.zeros(int(max(tri.max(), np.max(excluded, initial=-1))) + 1, dtype=bool)
+    ex[np.asarray(excluded, dtype=np.int64)] = True
+    for k, t in enumerate(tri):
+        free = [v for v in t if not ex[v]]
+        if not free:
+            raise ConfigError(f"pressure: triangle {k} has only excluded vertices: its load has no receiver")
+        for a, v in enumerate(t):
+            if ex[v]:
+                out[k, a] = min(free, key=lambda f: (float(np.sum((X[f] - X[v]) ** 2)), f))
+    return out

@@ -7,6 +7,10 @@
 // W += 1/2 (f_prev + f) . (x - x_prev) over the loaded nodes (zero for rigid motions of a closed
 // surface). p(t) rises from p_from at t_start to p_to at t_start + ramp as
 // (p_to - p_from)(1 - cos(pi s))/2, s = (t - t_start)/ramp, and is held after.
+// A vertex's share may be given to another node (`receiver`, per triangle vertex): the clamped
+// end rings of the triaxial membrane hand theirs to the nearest free vertex, so that the sample
+// gets the pressure of the whole lateral surface and not the clamps (without it a membrane of
+// n_z rows loses 1/n_z of the load: docs/triaxial.md).
 // Units: p [Pa], x [m], forces [N], work [J]. Errors: set-up and set_ramp throw
 // std::invalid_argument naming the problem. Threads: serial sums in a fixed order.
 // Doc: docs/architecture.md#a-new-force-term-the-follower-pressure.
@@ -28,13 +32,15 @@ class FollowerPressure : public core::ForceTerm {
  public:
   std::ptrdiff_t n_nodes = 0, n_tri = 0;
   std::vector<std::int32_t> tri;       // [tri][3] node ids
-  std::vector<std::int32_t> loaded;    // the nodes of the surface, increasing
+  std::vector<std::int32_t> loaded;    // the nodes that receive a load, increasing
   std::vector<double> slot_force;      // [tri][3 vertices][3]
   core::SlotGather gather;             // node -> its triangle slots
 
   // The surface tri [n_tri][3] on a layout of n_nodes nodes with reference positions X
-  // [n_nodes][3] (for the stiffness bound).
-  void setup(const std::int32_t* tri_, std::ptrdiff_t n_tri_, const double* X, std::ptrdiff_t n_nodes_) {
+  // [n_nodes][3] (for the stiffness bound); receiver [n_tri][3] (or nullptr: tri itself) the node
+  // that takes each vertex's share of its triangle's load.
+  void setup(const std::int32_t* tri_, std::ptrdiff_t n_tri_, const double* X, std::ptrdiff_t n_nodes_,
+             const std::int32_t* receiver = nullptr) {
     if (n_tri_ < 1) throw std::invalid_argument("pressure: the surface has no triangles");
     n_nodes = n_nodes_;
     n_tri = n_tri_;
@@ -48,11 +54,22 @@ class FollowerPressure : public core::ForceTerm {
       }
       if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) throw std::invalid_argument("pressure: triangle " + std::to_string(k) + " repeats a node");
     }
-    loaded.clear();
+    receiver_.assign(tri.begin(), tri.end());
+    if (receiver) {
+      std::fill(on.begin(), on.end(), 0);
+      for (std::ptrdiff_t s = 0; s < 3 * n_tri; ++s) {
+        if (receiver[s] < 0 || receiver[s] >= n_nodes)
+          throw std::invalid_argument("pressure: the receiver of triangle " + std::to_string(s / 3) + " vertex " + std::to_string(s % 3) + " is node " +
+                                      std::to_string(receiver[s]) + " outside [0, " + std::to_string(n_nodes) + ")");
+        receiver_[static_cast<std::size_t>(s)] = receiver[s];
+        on[static_cast<std::size_t>(receiver[s])] = 1;
+      }
+    }
+    loaded.clear();  // the nodes that receive a load
     for (std::ptrdiff_t n = 0; n < n_nodes; ++n)
       if (on[static_cast<std::size_t>(n)]) loaded.push_back(static_cast<std::int32_t>(n));
     slot_force.assign(static_cast<std::size_t>(9 * n_tri), 0.0);
-    gather.build(n_nodes, static_cast<std::size_t>(3 * n_tri), [&](std::size_t s) { return tri[s]; }, [](std::size_t s) { return 3 * s; },
+    gather.build(n_nodes, static_cast<std::size_t>(3 * n_tri), [&](std::size_t s) { return receiver_[s]; }, [](std::size_t s) { return 3 * s; },
                  [](std::size_t) { return true; });
     ref_perimeter_.assign(static_cast<std::size_t>(n_tri), 0.0);
     for (std::ptrdiff_t t = 0; t < n_tri; ++t)
@@ -168,6 +185,7 @@ class FollowerPressure : public core::ForceTerm {
   double work() const { return work_; }
 
  private:
+  std::vector<std::int32_t> receiver_;  // [tri][3] the node of each vertex share
   double t_start_ = 0.0, p_from_ = 0.0, p_to_ = 0.0, ramp_ = 0.0, p_now_ = 0.0;
   std::vector<double> f_prev_, x_prev_;  // [loaded node][3] at the last compute
   std::vector<double> ref_perimeter_;
