@@ -84,6 +84,20 @@ def test_short_breakable_run_balances_its_energy_and_keeps_the_grains_inside(run
     assert min(parts) >= 0 and sum(parts) == pytest.approx(s["wall_s"], rel=1e-9)
 
 
+def test_unbreakable_run_from_the_same_packing_has_no_cohesive_elements_and_balances(tmp_path, runs):
+    folder = tmp_path / "unbreakable"
+    s = triaxial.TriaxialTest(load(1, ['cohesive.breakable="none"'])).run(folder, progress=False)
+    names, h = history(folder)
+    col = {n: h[:, i] for i, n in enumerate(names)}
+    assert s.get("n_cie", 0) == 0 and np.all(col["broken_cie"] == 0) and np.all(col["Ed_J"] == 0)
+    assert "cohesive" not in s["cost_split_s"]["terms"]
+    assert abs(s["energy_residual_max"]) < 0.01 and np.all(col["membrane_contact_crossed"] == 0)
+    assert col["eps_a"][-1] >= 0.002
+    # the same grains, meshed alike: as many tets as the breakable run
+    (_, b) = runs["one"]
+    assert s["n_cells"] == b["n_cells"] and b["n_cie"] > 0
+
+
 def test_killed_and_resumed_run_writes_the_same_history_bit_for_bit(runs):
     (f1, _), (fr, _) = runs["one"], runs["resumed"]
     assert "\n" in runs["killed_partial"]  # it had written rows of its own before it was killed
