@@ -39,7 +39,7 @@ import numpy as np
 
 from fdem import config
 from fdem.config.params import Param, Schema, Section, interval, nonnegative, one_of, positive
-from fdem.errors import ConfigError
+from fdem.errors import ConfigError, InstabilityError
 from fdem.experiments.crushing import CALIBRATED, WHY_CALIBRATED
 from fdem.physics import bulk as bulk_mod
 from fdem.physics import contact as contact_mod
@@ -311,7 +311,19 @@ class TriaxialTest:
             self.platens.hold("bottom", run.solver.time)
             self.platens.servo("top", 0.0, self.servo_gain(), t["servo_speed"])
 
+        def folded(run):
+            # the membrane has no bending stiffness and no self-contact: pressed into voids wider
+            # than itself it can fold through the sample, and the volume it encloses falls below
+            # the grains' own: the test means nothing after that, so it stops and says so
+            if run.rows and run.rows[-1]["void_ratio"] <= 0.0:
+                r = run.rows[-1]
+                raise InstabilityError(f"triaxial: the membrane folded into the sample at eps_a = {r['eps_a']:.4f} (t = "
+                                       f"{r['time_s']:.4e} s): it encloses less than the grains' volume (void ratio "
+                                       f"{r['void_ratio']:.3f}, membrane stretch up to {r['membrane_stretch_max']:.2f}); the "
+                                       f"sample is too coarse for the membrane (D / d_max small: docs/triaxial.md)")
+
         def consolidate_check(run):
+            folded(run)
             self.follow_platens(run)
             self.update_surface()
             p = self.pressure.current
@@ -342,6 +354,7 @@ class TriaxialTest:
             self.platens.move("top", run.solver.time, [0.0, 0.0, -v], ramp=ramp)
 
         def shear_check(run):
+            folded(run)
             self.follow_platens(run)
             self.update_surface()
             if run.rows and run.rows[-1]["stage"] == 1:
