@@ -57,6 +57,11 @@ from fdem.run.stages import Every, Stage
 from fdem.samples import sample as sample_mod
 
 
+# Below this enclosed void ratio the membrane has folded through the sample (it encloses less
+# than 90 % of the grains' volume): the run stops with an error.
+FOLDED_VOID_RATIO = -0.1
+
+
 def _check_specimen(s: dict, cfg: dict) -> None:
     if s["h_relative"] and s["h"] >= 1:
         raise ConfigError(f"specimen.h must be < 1 (a fraction of d_eq) with h_relative, got {s['h']}")
@@ -314,8 +319,9 @@ class TriaxialTest:
         def folded(run):
             # the membrane has no bending stiffness and no self-contact: pressed into voids wider
             # than itself it can fold through the sample, and the volume it encloses falls below
-            # the grains' own: the test means nothing after that, so it stops and says so
-            if run.rows and run.rows[-1]["void_ratio"] <= 0.0:
+            # the grains' own (by far more than their elastic compression, ~1e-4 here): the test
+            # means nothing after that, so it stops and says so
+            if run.rows and run.rows[-1]["void_ratio"] < FOLDED_VOID_RATIO:
                 r = run.rows[-1]
                 raise InstabilityError(f"triaxial: the membrane folded into the sample at eps_a = {r['eps_a']:.4f} (t = "
                                        f"{r['time_s']:.4e} s): it encloses less than the grains' volume (void ratio "

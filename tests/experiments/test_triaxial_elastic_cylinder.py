@@ -12,7 +12,6 @@ motion only: the radial part of eps_v is measured (1 - 1/n_z) times (docs/triaxi
 is compressed, carries nothing here: its ring forces stay small. Errors the test would catch: a
 volume off the solid (skin, clearance), platen or membrane penetration, a servo or area error, a
 pressure lost to the clamps or amplified by the membrane's thickness, a sign."""
-import json
 import math
 
 import numpy as np
@@ -21,7 +20,6 @@ import pytest
 from fdem import config
 from fdem.experiments import triaxial
 from fdem.geometry import polyhedra
-from fdem.physics import membrane as membrane_mod
 from fdem.samples.sample import Sample
 
 N, R, H = 12, 0.02, 0.08          # prism: sides, vertex radius, height [m]
