@@ -297,8 +297,8 @@ class Packer:
             quiet = abs(self.top_stress() - p["rest_stress"]) < p["rest_stress"] and self.wall_pressure() < limit
             if run.step - self.stage_start >= min_steps and quiet and self.rms_speed() < p["rest_speed"]:
                 self.platens.hold("top", run.solver.time)
-                if self.outcome == "target void ratio reached":
-                    self.outcome = "jammed at the target void ratio: unloaded to the rest stress"
+                if self.outcome == "target void ratio reached" or self.settled_below_target:
+                    self.outcome = "jammed at the target height: unloaded to the rest stress"
                 run.end_stage("unloaded")
 
         def begin(run):
