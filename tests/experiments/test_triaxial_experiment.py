@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from fdem import cli, config
+from fdem.errors import InstabilityError
 from fdem.experiments import triaxial
 from fdem.physics import membrane as membrane_mod
 
@@ -96,6 +97,20 @@ def test_unbreakable_run_from_the_same_packing_has_no_cohesive_elements_and_bala
     # the same grains, meshed alike: as many tets as the breakable run
     (_, b) = runs["one"]
     assert s["n_cells"] == b["n_cells"] and b["n_cie"] > 0
+
+
+def test_a_membrane_folded_through_the_sample_stops_the_run_with_an_error_and_no_result(tmp_path):
+    # the guard reads the last history row: an observer makes the enclosed volume fall below
+    # 90 % of the grains' (as the tiny 0.4 MPa run's did at eps_a = 9 %, docs/triaxial.md)
+    def fold(run, row):
+        if row["stage"] == 1 and row["eps_a"] > 0.0008:
+            row["void_ratio"] = triaxial.FOLDED_VOID_RATIO - 0.01
+
+    folder = tmp_path / "folded"
+    with pytest.raises(InstabilityError, match="membrane folded into the sample"):
+        triaxial.TriaxialTest(load(1)).run(folder, progress=False, observers=[fold])
+    assert not (folder / "summary.json").exists() and not (folder / "history.csv").exists()
+    assert "membrane folded" in (folder / "error.txt").read_text()
 
 
 def test_killed_and_resumed_run_writes_the_same_history_bit_for_bit(runs):
