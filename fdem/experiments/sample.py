@@ -115,11 +115,12 @@ PACKING = Section({
     "compaction_stress": Param(5e4, "Pa", "stop compacting at this platen stress if the void ratio is not reached", positive,
                                "ours: a small container packs looser at its wall"),
     "rest_speed": Param(2e-3, "m/s", "at rest: the rms node speed sqrt(2 E_k / M) below this", positive, "ours"),
-    "rest_stress": Param(200.0, "Pa", "relaxation: gravity off, the top platen under stress control at this stress until "
-                         "the contacts have relaxed", positive, "ours"),
-    "unload_gain": Param(1e-4, "m/(s Pa)", "stress-control gain of the top platen while relaxing: v = gain x stress error",
+    "rest_stress": Param(200.0, "Pa", "a rested packing carrying more than twice this on the top platen or the wall is "
+                         "jammed: it is unloaded, the top platen under stress control at this stress until quiet",
                          positive, "ours"),
-    "unload_speed": Param(0.05, "m/s", "speed limit of the top platen while relaxing", positive, "ours"),
+    "unload_gain": Param(1e-4, "m/(s Pa)", "stress-control gain of the top platen while unloading: v = gain x stress error",
+                         positive, "ours"),
+    "unload_speed": Param(0.05, "m/s", "speed limit of the top platen while unloading", positive, "ours"),
     "settle_speed": Param(0.2, "m/s", "settling ends when the rms node speed sqrt(2 E_k / M) is below this", positive,
                           "ours: the compaction that follows rearranges the grains anyway"),
     "mass_scaling_quantile": Param(0.95, "-", "selective mass scaling: elements whose bound omega_e^2 exceeds this quantile "
@@ -250,14 +251,13 @@ class Packer:
         limit = 2 * p["rest_stress"]
 
         def settled(run):
-            if run.step - self.stage_start >= min_steps and self.rms_speed() < p["settle_speed"]:
+            if run.step - run.stage_started_at >= min_steps and self.rms_speed() < p["settle_speed"]:
                 run.end_stage("settled")
 
         def start_compaction(run):
-            self.stage_start = run.step
-            # the top platen comes down to just above the highest particle, then moves at constant speed
-            # then down at constant speed to the target height exactly, unless the compaction stress
-            # stops it first; a settled column lower than the target height has the platen put at it
+            # the top platen comes down to just above the highest particle, then at constant speed to
+            # the target height exactly, unless the compaction stress stops it first; a settled
+            # column lower than the target height has the platen put at it
             self.z_target = self.V_s * (1 + self.target_e) / area
             z_top = max(float(np.asarray(run.solver.x)[:, 2].max()) + self.cfg["sample"]["gap"], self.z_target)
             u = np.asarray(self.platens.state("top")["displacement"], dtype=float)
@@ -281,28 +281,23 @@ class Packer:
             run.end_stage(self.outcome)
 
         def start_rest(run):
-            self.stage_start = run.step
             run.solver.set_loads(np.zeros((run.model.layout.n_nodes, 3)))  # gravity off
 
         def rested(run):
-            if run.step - self.stage_start >= min_steps and self.rms_speed() < p["rest_speed"]:
+            if run.step - run.stage_started_at >= min_steps and self.rms_speed() < p["rest_speed"]:
                 self.jammed = self.top_stress() > limit or self.wall_pressure() > limit
                 run.end_stage("at rest, jammed" if self.jammed else "at rest")
 
         def start_unloading(run):
-            self.stage_start = run.step
             self.platens.servo("top", p["rest_stress"] * area, p["unload_gain"] / area, p["unload_speed"])
 
         def unloaded(run):
             quiet = abs(self.top_stress() - p["rest_stress"]) < p["rest_stress"] and self.wall_pressure() < limit
-            if run.step - self.stage_start >= min_steps and quiet and self.rms_speed() < p["rest_speed"]:
+            if run.step - run.stage_started_at >= min_steps and quiet and self.rms_speed() < p["rest_speed"]:
                 self.platens.hold("top", run.solver.time)
                 if self.outcome == "target void ratio reached" or self.settled_below_target:
                     self.outcome = "jammed at the target height: unloaded to the rest stress"
                 run.end_stage("unloaded")
-
-        def begin(run):
-            self.stage_start = run.step
 
         def mark(name, bounded=True):
             def exit_(run):
@@ -315,7 +310,7 @@ class Packer:
             return exit_
 
         # settling need not end (a time bound only stops it): compaction follows in any case
-        return [Stage("settle", max_steps=max_steps, enter=begin, exit=mark("settle", bounded=False),
+        return [Stage("settle", max_steps=max_steps, exit=mark("settle", bounded=False),
                       actions=[Every(check, settled, at_end=False)]),
                 Stage("compact", max_steps=max_steps, enter=start_compaction, exit=mark("compact"),
                       actions=[Every(check, compacted, at_end=False)]),

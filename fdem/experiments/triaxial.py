@@ -246,7 +246,7 @@ class TriaxialTest:
         A = V / H
         F_top = float(self.platens.state("top")["normal_force"])
         F_bot = float(self.platens.state("bottom")["normal_force"])
-        p_cell = self.pressure.current
+        p_cell = float(self.pressure.kernel.current_pressure)
         s1 = F_top / A
         x = np.asarray(self.solver.x)
         f = np.asarray(self.mcontact.kernel.node_forces())[self.n_part:]  # contact force on the membrane nodes
@@ -332,7 +332,7 @@ class TriaxialTest:
             folded(run)
             self.follow_platens(run)
             self.update_surface()
-            p = self.pressure.current
+            p = float(self.pressure.kernel.current_pressure)
             V, _ = self.volume()
             area = V / self.height()
             self.platens.servo("top", p * area, self.servo_gain(), t["servo_speed"])

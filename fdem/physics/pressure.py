@@ -54,30 +54,25 @@ class PressureLoad(Term):
     def __post_init__(self):
         if not np.isfinite(self.pressure):
             raise ConfigError(f"pressure: must be finite, got {self.pressure}")
-        if not (np.isfinite(self.area_factor) and self.area_factor > 0):
-            raise ConfigError(f"pressure: the area factor must be positive, got {self.area_factor}")
         rec = None if self.receivers is None else np.ascontiguousarray(self.receivers, dtype=np.int32)
-        self.kernel = _kernels.loads.FollowerPressure(np.ascontiguousarray(self.triangles, dtype=np.int32),
-                                                      np.ascontiguousarray(self.X, dtype=float), rec)
+        try:
+            self.kernel = _kernels.loads.FollowerPressure(np.ascontiguousarray(self.triangles, dtype=np.int32),
+                                                          np.ascontiguousarray(self.X, dtype=float), rec, float(self.area_factor))
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         self.set(self.pressure, self.ramp, self.t_start, p_from=0.0)
 
     def set(self, pressure: float, ramp: float, t_start: float, p_from: float | None = None) -> None:
         """A new target: from the current value (or p_from) to `pressure` over `ramp` from t_start."""
-        k = self.area_factor
-        start = self.kernel.pressure(t_start) if p_from is None else p_from * k
-        self.kernel.set_ramp(t_start, start, pressure * k, ramp)
+        start = self.kernel.pressure(t_start) if p_from is None else p_from
+        self.kernel.set_ramp(t_start, start, pressure, ramp)
         self.pressure = pressure
-
-    @property
-    def current(self) -> float:
-        """The pressure p at the last compute [Pa] (the kernel applies p x area_factor)."""
-        return float(self.kernel.current_pressure) / self.area_factor
 
     def volume(self, x: np.ndarray) -> float:
         return float(self.kernel.volume(np.ascontiguousarray(x)))
 
     def columns(self, run, e: dict) -> dict:
-        return {f"{self.name}_Pa": self.current, f"W_{self.name}_J": self.energy()["work"],
+        return {f"{self.name}_Pa": self.kernel.current_pressure, f"W_{self.name}_J": self.energy()["work"],
                 f"V_{self.name}_m3": self.volume(run.solver.x)}
 
     def summary(self, run, rows: list[dict]) -> dict:

@@ -174,8 +174,10 @@ class Run:
         return int(self.solver.steps_done)
 
     def cost_split(self, wall: float) -> dict:
-        """The run's wall time split: per term, bulk and update, Python (`_cost_split`)."""
-        return _cost_split(self.advance_wall, wall, dict(self.solver.term_seconds))
+        """Wall time [s] of this process's run: each term's compute (timed in C++), the bulk forces
+        with the node update (the rest of the C++ advance) and Python between the advances."""
+        terms = {k: float(v) for k, v in self.solver.term_seconds.items()}
+        return {"terms": terms, "bulk_and_update": self.advance_wall - sum(terms.values()), "python": wall - self.advance_wall}
 
     def describe(self) -> str:
         """One line on the model: the terms that the run has, the time step."""
@@ -431,13 +433,6 @@ class Run:
         if finalize is not None:
             finalize(self, folder, summary)
         return summary
-
-
-def _cost_split(advance: float, wall: float, term_seconds: dict) -> dict:
-    """Wall time [s] of this process's run: each term's compute (C++), the bulk forces with the
-    node update (the rest of the C++ advance) and Python between the advances."""
-    terms = {k: float(v) for k, v in term_seconds.items()}
-    return {"terms": terms, "bulk_and_update": advance - sum(terms.values()), "python": wall - advance}
 
 
 def intervals(duration: float, out: dict, dt: float) -> tuple[int, int]:

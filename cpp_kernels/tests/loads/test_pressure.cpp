@@ -144,6 +144,22 @@ TEST(FollowerPressure, BadInputIsRefused) {
   const std::int32_t ok[3] = {0, 1, 2};
   f.setup(ok, 1, X, 3);
   EXPECT_THROW(f.set_ramp(0.0, 0.0, 1.0, -1.0), std::invalid_argument);
+  EXPECT_THROW(f.setup(ok, 1, X, 3, nullptr, 0.0), std::invalid_argument);
+  EXPECT_THROW(f.setup(ok, 1, X, 3, nullptr, std::nan("")), std::invalid_argument);
+}
+
+// The area factor k: the load of p on k times the triangles' area, every force k times the plain
+// one; the pressure reported is p.
+TEST(FollowerPressure, AreaFactorScalesTheLoadNotThePressure) {
+  const Box b(0.3, 0.2, 0.5);
+  const double p = 1e5, k = 0.95;
+  fl::FollowerPressure plain = load(b, p);
+  fl::FollowerPressure scaled;
+  scaled.setup(b.tri.data(), b.nt(), b.X.data(), b.n(), nullptr, k);
+  scaled.set_ramp(0.0, p, p, 0.0);
+  const std::vector<double> F0 = node_forces(plain, b.X), F1 = node_forces(scaled, b.X);
+  for (std::size_t i = 0; i < F0.size(); ++i) EXPECT_NEAR(F1[i], k * F0[i], 1e-12 * p);
+  EXPECT_EQ(scaled.current_pressure(), p);
 }
 
 // Receivers: a vertex share given to another node of its triangle keeps every triangle's load;

@@ -10,8 +10,8 @@
 // Energies: stored = penalty U of all couples + friction springs (E_s); friction dissipation,
 // slip and released springs (E_f); platen work (W, trapezoidal in the platen motion).
 // Errors: Params::validate and set-up throw std::invalid_argument naming the problem.
-// Threads: every pair writes its own slots, nodes gather them in a fixed order, energies are
-// summed in pair order: bitwise the same for any thread count.
+// Threads: every pair writes its own slots, the couples in contact add them to their nodes in
+// slot order (serially), energies are summed in pair order: bitwise the same for any thread count.
 // Doc: docs/contact.md.
 #pragma once
 
@@ -107,7 +107,6 @@ class Driver : public core::ForceTerm {
     ppairs_.clear();
     fric_.clear();
     pfric_.clear();
-    gather_.build(n_nodes, 0, [](std::size_t) { return 0; }, [](std::size_t) { return 0; }, [](std::size_t) { return true; });
     build_dense_gather();
     slot_force_.clear();
     dirty_ = true;
@@ -248,8 +247,6 @@ class Driver : public core::ForceTerm {
     a.put(p_res_);
     a.put(p_normal_);
     a.put(slot_force_);
-    a.put(gather_.ptr);
-    a.put(gather_.code);
     a.put(static_cast<std::uint64_t>(u_now_.size()));
     for (std::size_t k = 0; k < u_now_.size(); ++k) {
       a.put_vec(u_now_[k]);
@@ -280,8 +277,6 @@ class Driver : public core::ForceTerm {
     a.get(p_res_);
     a.get(p_normal_);
     a.get(slot_force_);
-    a.get(gather_.ptr);
-    a.get(gather_.code);
     std::uint64_t n = 0;
     a.get(n);
     u_now_.resize(static_cast<std::size_t>(n));
@@ -292,7 +287,7 @@ class Driver : public core::ForceTerm {
     }
     for (double* v : {&e_friction_, &e_penalty_, &e_spring_}) a.get(*v);
     a.get(stats);
-    build_dense_gather();  // derived from the gather table and the slots
+    build_dense_gather();  // derived from the candidate pairs and the slots
     scatter_forces();
   }
   double friction_dissipation() const { return e_friction_; }  ///< cumulative [J]
@@ -418,7 +413,6 @@ class Driver : public core::ForceTerm {
   std::vector<double> node_force_;     // [node*3] the contact forces of the last update
   std::vector<std::uint8_t> node_touched_;
   std::size_t exact_tests_ = 0;        // tet pairs that reached tet_tet_contact, cumulative (not state)
-  core::SlotGather gather_;  // node -> force slots
   std::shared_ptr<const cohesive::Elements> cie_;
   std::vector<Eigen::Vector3d> u_now_, du_platen_;
   double e_friction_ = 0.0, e_penalty_ = 0.0, e_spring_ = 0.0;
@@ -505,11 +499,8 @@ class Driver : public core::ForceTerm {
         if (!used_[o] && old_pfric_[o].spring.squaredNorm() > 0.0 && static_cast<std::size_t>(old_ppairs_[o].platen) < platens.size())
           e_friction_ += release_friction(old_pfric_[o], kt_platen(old_ppairs_[o]));
     }
-    // Node -> slot table (counting sort; slots increasing within a node).
     const std::size_t n_tt = pairs_.size(), n_pp = ppairs_.size();
     const std::size_t n_slots = 8 * n_tt + 4 * n_pp;
-    gather_.build(topo.n_nodes, n_slots, [&](std::size_t s) { return slot_node(s); }, [](std::size_t s) { return 3 * s; },
-                  [](std::size_t) { return true; });
     build_dense_gather();
     slot_force_.assign(3 * n_slots, 0.0);
     const std::size_t nq = n_tt + n_pp;
@@ -539,14 +530,17 @@ class Driver : public core::ForceTerm {
     return topo.elem_nodes[4 * static_cast<std::size_t>(ppairs_[r].elem) + k];
   }
 
-  // The solver gathers the contact forces from node_force_, one slot per node that has contact
-  // slots: after every narrow phase, the couples in contact (a few of the candidates) add their
-  // slots there in slot order, so each node's sum is the slot gather's (whose other slots are
-  // zero) without reading the idle candidates' slots every step.
+  // The solver gathers the contact forces from node_force_, one slot per node of a candidate
+  // couple: after every narrow phase, the couples in contact (a few of the candidates) add their
+  // slots there in slot order, so each node's sum is that of all its slots (the others are zero)
+  // without reading the idle candidates' slots every step.
   void build_dense_gather() {
+    node_touched_.assign(static_cast<std::size_t>(topo.n_nodes), 0);  // here: "has a slot"
+    const std::size_t n_slots = 8 * pairs_.size() + 4 * ppairs_.size();
+    for (std::size_t s = 0; s < n_slots; ++s) node_touched_[static_cast<std::size_t>(slot_node(s))] = 1;
     dense_nodes_.clear();
     for (std::ptrdiff_t n = 0; n < topo.n_nodes; ++n)
-      if (gather_.has_slots(n)) dense_nodes_.push_back(static_cast<std::int32_t>(n));
+      if (node_touched_[static_cast<std::size_t>(n)]) dense_nodes_.push_back(static_cast<std::int32_t>(n));
     dense_.build(topo.n_nodes, dense_nodes_.size(), [&](std::size_t k) { return dense_nodes_[k]; },
                  [&](std::size_t k) { return 3 * static_cast<std::size_t>(dense_nodes_[k]); }, [](std::size_t) { return true; });
     node_force_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);

@@ -11,6 +11,8 @@
 // end rings of the triaxial membrane hand theirs to the nearest free vertex, so that the sample
 // gets the pressure of the whole lateral surface and not the clamps (without it a membrane of
 // n_z rows loses 1/n_z of the load: docs/triaxial.md).
+// The load may act on an area `area_factor` times the triangles' (the membrane's inner face when
+// the triangles are its mid-surface): each vertex gets -(p/3) k A n, k the factor.
 // Units: p [Pa], x [m], forces [N], work [J]. Errors: set-up and set_ramp throw
 // std::invalid_argument naming the problem. Threads: serial sums in a fixed order.
 // Doc: docs/architecture.md#a-new-force-term-the-follower-pressure.
@@ -40,8 +42,11 @@ class FollowerPressure : public core::ForceTerm {
   // [n_nodes][3] (for the stiffness bound); receiver [n_tri][3] (or nullptr: tri itself) the node
   // that takes each vertex's share of its triangle's load.
   void setup(const std::int32_t* tri_, std::ptrdiff_t n_tri_, const double* X, std::ptrdiff_t n_nodes_,
-             const std::int32_t* receiver = nullptr) {
+             const std::int32_t* receiver = nullptr, double area_factor = 1.0) {
     if (n_tri_ < 1) throw std::invalid_argument("pressure: the surface has no triangles");
+    if (!(area_factor > 0.0) || !std::isfinite(area_factor))
+      throw std::invalid_argument("pressure: the area factor must be a finite number > 0, got " + std::to_string(area_factor));
+    area_factor_ = area_factor;
     n_nodes = n_nodes_;
     n_tri = n_tri_;
     tri.assign(tri_, tri_ + 3 * n_tri);
@@ -124,7 +129,7 @@ class FollowerPressure : public core::ForceTerm {
     for (std::ptrdiff_t k = 0; k < n_tri; ++k) {
       const double *a = x + 3 * tri[3 * k], *b = x + 3 * tri[3 * k + 1], *c = x + 3 * tri[3 * k + 2];
       const double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, e2[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-      const double q = -p / 6.0;  // -(p/3) A n per vertex, A n = (e1 x e2)/2
+      const double q = -p * area_factor_ / 6.0;  // -(p/3) k A n per vertex, A n = (e1 x e2)/2
       const double f[3] = {q * (e1[1] * e2[2] - e1[2] * e2[1]), q * (e1[2] * e2[0] - e1[0] * e2[2]), q * (e1[0] * e2[1] - e1[1] * e2[0])};
       double* out = &slot_force[static_cast<std::size_t>(9 * k)];
       for (int v = 0; v < 3; ++v)
@@ -186,6 +191,7 @@ class FollowerPressure : public core::ForceTerm {
 
  private:
   std::vector<std::int32_t> receiver_;  // [tri][3] the node of each vertex share
+  double area_factor_ = 1.0;            // the loaded area / the triangles' area
   double t_start_ = 0.0, p_from_ = 0.0, p_to_ = 0.0, ramp_ = 0.0, p_now_ = 0.0;
   std::vector<double> f_prev_, x_prev_;  // [loaded node][3] at the last compute
   std::vector<double> ref_perimeter_;
