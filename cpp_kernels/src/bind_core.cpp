@@ -27,6 +27,13 @@ void bind_core(py::module_ m) {
             for (py::ssize_t i = 0; i < mass.size(); ++i) require(mass.data()[i] > 0.0, "masses must be positive");
             return t.omega2_bound(mass.data());
           }, py::arg("mass"), "upper bound of the squared highest frequency the term adds [1/s^2]")
+      .def("stiffness_action", [](const core::ForceTerm& t, carray<double> v) -> py::object {
+            require(v.size() == 3 * t.term_nodes(), "v must be (n_nodes, 3)");
+            py::array_t<double> kv({py::ssize_t(t.term_nodes()), py::ssize_t(3)});
+            std::fill(kv.mutable_data(), kv.mutable_data() + kv.size(), 0.0);
+            if (!t.add_stiffness(v.data(), kv.mutable_data())) return py::none();
+            return std::move(kv);
+          }, py::arg("v"), "K v of the stiffness model behind omega2_bound, (n_nodes, 3); None if the term has none")
       .def("node_forces", [](const core::ForceTerm& t) {
             const core::GatherView g = t.forces();
             py::array_t<double> f({py::ssize_t(t.term_nodes()), py::ssize_t(3)});

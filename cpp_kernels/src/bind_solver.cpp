@@ -1,6 +1,7 @@
 // Bindings of fdem::solver (fdem._kernels.solver): thin wrappers, array checks only.
 #include "bindings.hpp"
 #include "fdem/solver/explicit_dynamics.hpp"
+#include "fdem/solver/stable_step.hpp"
 
 namespace fdem::bindings {
 
@@ -58,6 +59,17 @@ void bind_solver(py::module_ m) {
             require(v.size() == s.n_dofs(), "velocity must be (n_nodes, 3)");
             s.set_velocity(v.data());
           })
+      .def("highest_frequency", [](solver::ExplicitSolver& s, int max_iterations, double rel_tol) {
+            require(max_iterations > 0, "max_iterations must be positive");
+            require(rel_tol > 0.0, "rel_tol must be positive");
+            const solver::FrequencyEstimate e = solver::highest_frequency(s.blocks, s.terms, s.mass, s.x, max_iterations, rel_tol);
+            py::dict d;
+            d["ritz"] = e.ritz; d["residual"] = e.residual; d["weyl"] = e.weyl;
+            d["iterations"] = e.iterations; d["converged"] = e.converged;
+            return d;
+          }, py::arg("max_iterations") = 300, py::arg("rel_tol") = 1e-3,
+          "omega_max^2 of the assembled M^-1 K at the current positions by Lanczos (solver/stable_step.hpp): "
+          "ritz, residual, weyl (bounds of the terms without a stiffness model), iterations, converged")
       .def("initialise", &solver::ExplicitSolver::initialise)
       .def("save", [](const solver::ExplicitSolver& s) {
             core::Archive a;

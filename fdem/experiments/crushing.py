@@ -38,6 +38,10 @@ from fdem.run.stages import Stage
 STAGE_LETTERS = "abcdef"
 
 
+WHY_BOUNDS = ("fdem crush: crushing.md and the Weibull campaign were measured at the bounds' step; the assembled "
+              "one is 10 % longer (52,136 instead of 56,974 steps) and changes the fragment pattern of the default run")
+
+
 def _check_crush(c: dict, cfg: dict) -> None:
     if not cfg["cohesive"]["enabled"]:
         raise ConfigError("fdem crush needs cohesive.enabled = true (for an unbreakable particle set "
@@ -68,7 +72,7 @@ WHY_DAMPED = ("chosen: damps the particle's bounce between the two platen contac
 CRUSH = Schema({
     "mesh": MESH.with_defaults("fdem crush: CIEs need the broken layout", layout="broken"),
     "material": MATERIAL,
-    "time": TIME.without("duration"),  # from crush.max_strain
+    "time": TIME.without("duration").with_defaults(WHY_BOUNDS, step_estimate="bounds"),  # duration: from crush.max_strain
     "damping": DAMPING.with_defaults(WHY_DAMPED, mass=2000.0),
     "cohesive": COHESIVE.with_defaults(WHY_CALIBRATED, **CALIBRATED).with_defaults(
         "fdem crush: a breakable particle", enabled=True),

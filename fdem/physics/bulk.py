@@ -51,6 +51,12 @@ def dilatational_wave_speed(E: float, nu: float, rho: float) -> float:
     return math.sqrt(E * (1 - nu) / (rho * (1 + nu) * (1 - 2 * nu)))
 
 
+def critical_step(omega2: float, xi: float) -> float:
+    """Critical step of central differences for the squared highest frequency omega2, reduced
+    for bulk viscosity of damping ratio xi: 2/omega (sqrt(1 + xi^2) - xi)."""
+    return 2.0 / math.sqrt(omega2) * (math.sqrt(1 + xi * xi) - xi)
+
+
 @dataclass(eq=False)
 class BulkModel(Term):
     """The bulk: layout, masses, the C++ tets (``bulk``, one block) and their stable-step bound.
@@ -87,8 +93,7 @@ class BulkModel(Term):
         return f"{self.n_cells} tets (P{self.layout.degree}), {self.layout.n_nodes} nodes"
 
     def stable_time_step(self, *terms, **named) -> float:
-        """Critical step of central differences, 2/omega_max, reduced for bulk viscosity of
-        damping ratio xi = b1: dt = 2/omega (sqrt(1 + xi^2) - xi). omega_max^2 <= the bulk's
+        """Critical step of central differences (critical_step) from the bounds: omega_max^2 <= the bulk's
         element bound + the bounds of the other terms (Weyl's inequality for M^-1 sum_k K_k):
         the CIE springs (cohesive::Elements::omega2_bound), the contact penalty of every face
         that is or may become contact surface (contact::Driver::omega2_bound), ...
@@ -97,9 +102,7 @@ class BulkModel(Term):
         for t in (*terms, *named.values()):
             if t is not None:
                 w2 += t.omega2(self.mass)
-        omega = math.sqrt(w2)
-        xi = self.bulk_viscosity
-        return 2.0 / omega * (math.sqrt(1 + xi * xi) - xi)
+        return critical_step(w2, self.bulk_viscosity)
 
     def element_length(self) -> np.ndarray:
         """Characteristic length per element, L_e = 2 c_d / omega_e (the element size that its

@@ -20,13 +20,13 @@ import numpy as np
 
 from fdem import _kernels
 from fdem.analysis import fragments
-from fdem.config.params import Param, Section, at_least, finite, interval, nonnegative, positive
+from fdem.config.params import Param, Section, at_least, finite, interval, nonnegative, one_of, positive
 from fdem.errors import ConfigError, FdemError, InstabilityError
 from fdem.geometry import meshing
 from fdem.physics import bulk as bulk_mod
 from fdem.physics import contact as contact_mod
 from fdem.physics.term import Term
-from fdem.run import output
+from fdem.run import output, time_step
 from fdem.run.node_sets import NodeSets
 from fdem.run.stages import At, Every, Stage
 
@@ -35,7 +35,10 @@ TIME = Section({
     "dt": Param(0.0, "s", "time step; 0 = safety x the stable estimate", nonnegative,
                 "the paper used 1e-7 s (Sect. 3)"),
     "safety": Param(0.8, "-", "fraction of the stable time step", interval(0.0, 1.0, True, False),
-                    "central differences are stable below 2/omega_max (Irons' element bound)"),
+                    "central differences are stable below 2/omega_max"),
+    "step_estimate": Param("assembled", doc="how omega_max is estimated: 'assembled' (Lanczos on the assembled bulk, CIE, "
+                           "contact and wall stiffness) or 'bounds' (element bound + every term's bound)",
+                           check=one_of("assembled", "bounds"), source="ours (fdem.run.time_step, docs/performance.md)"),
 }, doc="Time integration (fdem.run.driver): explicit central differences.")
 
 DAMPING = Section({
@@ -98,7 +101,8 @@ class Run:
     model     fdem.physics.bulk.BulkModel (also the first term)
     terms     the other terms, in the order they compute (cohesive before contact: the
               contact reads this step's CIE removals); None entries are dropped
-    time      the config section ``time`` (dt, safety); damping the section ``damping``
+    time      the config section ``time`` (dt, safety, step_estimate; missing keys: defaults);
+              damping the section ``damping``
     gravity   [m/s^2]; node_sets an fdem.run.node_sets.NodeSets (or None)
     """
 
@@ -110,13 +114,16 @@ class Run:
         self.particles = model.particles
         self.node_sets = node_sets
         self.terms: list[Term] = [model] + [t for t in terms if t is not None] + ([node_sets] if node_sets else [])
-        self.dt_stable = model.stable_time_step(*self.terms[1:])
+        time = {**TIME.defaults(), **time}  # a partial section takes the defaults for the rest
+        self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:])
+        self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"])
+        self.dt_stable = bulk_mod.critical_step(self.step_estimate.omega2, model.bulk_viscosity)
         dt_user = time["dt"]
         if dt_user > self.dt_stable:
             raise ConfigError(f"time.dt = {dt_user:.3e} s exceeds the stable time step {self.dt_stable:.3e} s "
-                              f"(2/omega_max of the mesh); use time.dt <= {self.dt_stable:.3e} or 0 for automatic")
+                              f"(2/omega_max of the system); use time.dt <= {self.dt_stable:.3e} or 0 for automatic")
         self.dt = dt_user if dt_user > 0 else time["safety"] * self.dt_stable
-        self.solver = bulk_mod.make_solver(model, self.dt, extra=self.terms[1:])
+        self.solver.dt = self.dt
         self.solver.mass_damping = damping["mass"]
         g = np.asarray(gravity, dtype=float)
         self.solver.set_loads(model.mass[:, None] * g[None, :])
@@ -418,6 +425,7 @@ class Run:
             "order": self.model.layout.degree,
             "dt_s": self.dt,
             "dt_stable_s": self.dt_stable,
+            **self.step_estimate.summary(),
             "steps": int(self.solver.steps_done),
             "time_s": self.solver.time,
             "wall_s": wall,

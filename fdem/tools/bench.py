@@ -375,6 +375,40 @@ def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=pri
     return out
 
 
+def bench_time_step(sample_dir=None, log=print) -> list[dict]:
+    """The stable step of the default crushing run (`fdem crush`) and of the packing model on a
+    packed sample, from the sum of bounds and from the assembled estimate (fdem.run.time_step):
+    omega_max^2 of each, the gain in dt (= the factor fewer steps), Lanczos steps and the wall
+    time of the estimate."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from fdem import config
+    from fdem.experiments import crushing
+    from fdem.experiments import sample as sample_exp
+    from fdem.run import time_step
+    from fdem.samples import sample as sample_mod
+
+    engines = [("crushing", crushing.CrushRun(config.load(crushing.CRUSH, None, [], None)).engine)]
+    folder = Path(sample_dir) if sample_dir else Path(__file__).resolve().parents[2] / "tests" / "data" / "tiny_sample"
+    smp = sample_mod.load(folder)
+    cfg = config.load(sample_exp.SCHEMA, None, [f"sample.diameter={2 * smp.radius!r}"], 0)
+    engines.append(("packed_sample", sample_exp.Packer(cfg, smp.hulls, SimpleNamespace(placements=smp.placements), log=None).run))
+    out = []
+    for case, run in engines:
+        t0 = time.perf_counter()
+        est = time_step.estimate(run.model, run.terms[1:], run.solver, "assembled")
+        wall = time.perf_counter() - t0
+        r = {"case": f"time_step_{case}", "cells": run.model.n_cells, "omega2_bounds": est.omega2_bounds,
+             "omega2_assembled": est.omega2, "dt_gain": math.sqrt(est.omega2_bounds / est.omega2),
+             "lanczos_iterations": est.iterations, "estimate_wall_s": wall}
+        out.append(r)
+        if log:
+            log(f"stable step, {case} ({r['cells']} tets): omega^2 bounds {r['omega2_bounds']:.3e}, assembled "
+                f"{r['omega2_assembled']:.3e} 1/s^2: dt x {r['dt_gain']:.3f} ({r['lanczos_iterations']} Lanczos steps, {r['estimate_wall_s']:.2f} s)")
+    return out
+
+
 def add_parser(sub, common=None) -> None:
     p = sub.add_parser("bench", help="benchmark of the kernels against a dolfinx/UFL loop")
     p.add_argument("--json", action="store_true", help="one JSON object per case on stdout")
@@ -386,6 +420,7 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("--no-cohesive", action="store_true", help="skip the cohesive-element benchmark")
     p.add_argument("--no-contact", action="store_true", help="skip the contact benchmark")
     p.add_argument("--no-packed-sample", action="store_true", help="skip the packed-sample benchmark")
+    p.add_argument("--no-time-step", action="store_true", help="skip the stable-step comparison (bounds against assembled)")
     p.add_argument("--sample", default=None, help="sample folder of the packed-sample case (default: tests/data/tiny_sample)")
     p.set_defaults(func=_command)
 
@@ -398,6 +433,8 @@ def _command(args) -> int:
                         cohesive=not args.no_cohesive, contact=not args.no_contact)
     if not args.no_packed_sample:
         results += bench_packed_sample(args.sample, threads=args.threads, steps=args.steps, log=None if args.json else print)
+    if not args.no_time_step:
+        results += bench_time_step(args.sample, log=None if args.json else print)
     if args.json:
         for r in results:
             print(json.dumps(r))

@@ -32,8 +32,11 @@ def short(tmp_path_factory):
 def test_tiny_preset_reaches_its_target_void_ratio_without_overlaps(tmp_path):
     folder = tmp_path / "tiny"
     summary = make(folder, TINY, 2)
-    assert summary["outcome"] == "target void ratio reached"
-    assert [st["reason"] for st in summary["stages"].values()] == ["settled", "target void ratio reached", "at rest"]
+    # both ways to the target height count: compacted to it, or settled just below it (the
+    # platen is put there); which one a run takes follows small changes of the step
+    reached = ("target void ratio reached", "settled below the target height: the top platen was put at it")
+    assert summary["outcome"] in reached
+    assert [st["reason"] for st in summary["stages"].values()] == ["settled", summary["outcome"], "at rest"]
     assert summary["stages"]["rest"]["top_stress_Pa"] < 2 * 200.0  # unjammed: no unloading needed
     # the top platen stops at the target height exactly (Platens.move_to), the rest keeps it there
     assert summary["stages"]["compact"]["void_ratio"] == pytest.approx(summary["target_void_ratio"], rel=1e-12)

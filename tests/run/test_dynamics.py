@@ -143,8 +143,9 @@ def test_instability_is_detected_and_stops_the_run(tmp_path):
 def test_damping_dissipates_and_the_balance_still_closes(tmp_path, damping):
     # The caps squeeze for 0.3 ms, then the top is released and the sphere rings down. The
     # sudden release excites the highest modes, whose central-difference energy error is
-    # O((omega dt)^2): a small safety factor keeps that part below 1e-3.
-    common = ["mesh.h=0.02", "mesh.order=1", "time.duration=6e-4", "output.field_interval=-1", "time.safety=0.25"]
+    # O((omega dt)^2): a small safety factor keeps that part below 1e-3 (0.15 of the assembled
+    # step is about the 0.25 of the element bound's step that this test used before).
+    common = ["mesh.h=0.02", "mesh.order=1", "time.duration=6e-4", "output.field_interval=-1", "time.safety=0.15"]
     s = explicit_run.run(config.load(ELASTIC, overrides=common + [damping]), tmp_path / "out", progress=False)
     assert s["Edamp_J"] > 0.05 * s["W_J"]
     assert s["energy_residual_max"] < 3e-3

@@ -369,6 +369,24 @@ struct Elements : core::ForceTerm {
     return out;
   }
 
+  // The springs of the bound as an operator (the intact CIEs, undamaged, reference normals):
+  // K v += sum_p S_p (v_A - v_B) on side A and its opposite on side B.
+  bool add_stiffness(const double* v, double* Kv) const override {
+    for (std::ptrdiff_t c = 0; c < n_cie; ++c) {
+      if (broken[c]) continue;
+      for (int k = 0; k < nfn; ++k) {
+        const std::size_t p = static_cast<std::size_t>(c * nfn + k);
+        const std::int32_t a = nodes[(2 * c) * nfn + k], b = nodes[(2 * c + 1) * nfn + k];
+        const Eigen::Map<const Eigen::Vector3d> nv(&ref_normal[3 * p]), va(v + 3 * a), vb(v + 3 * b);
+        const Eigen::Vector3d d = va - vb;
+        const Eigen::Vector3d f = weight[p] * (shared.ks * d + (shared.kn - shared.ks) * nv.dot(d) * nv);
+        Eigen::Map<Eigen::Vector3d>(Kv + 3 * a) += f;
+        Eigen::Map<Eigen::Vector3d>(Kv + 3 * b) -= f;
+      }
+    }
+    return true;
+  }
+
   // The single-spring estimate omega^2 = k A (1/m_a + 1/m_b) of the stiffest interface spring
   // (A its area weight): a lower bound of omega_CIE^2, not a safe step (docs/cohesive-elements.md
   // #time-step); reported for reference.

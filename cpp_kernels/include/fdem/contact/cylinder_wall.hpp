@@ -111,6 +111,13 @@ class CylinderWall : public core::ForceTerm {
     for (std::size_t j = 0; j < nodes.size(); ++j) w = std::max(w, penalty * area[j] / mass[nodes[j]]);
     return w;
   }
+  // The bound's model as an operator: an isotropic grounded spring penalty * area per node
+  // (a majorant of the radial one).
+  bool add_stiffness(const double* v, double* Kv) const override {
+    for (std::size_t j = 0; j < nodes.size(); ++j)
+      for (int i = 0; i < 3; ++i) Kv[3 * static_cast<std::size_t>(nodes[j]) + i] += penalty * area[j] * v[3 * static_cast<std::size_t>(nodes[j]) + i];
+    return true;
+  }
 };
 
 }  // namespace fdem::contact

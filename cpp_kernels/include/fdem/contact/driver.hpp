@@ -344,40 +344,25 @@ class Driver : public core::ForceTerm {
   /// platen; omega^2 <= max_a 2 lambda_max(S_a) / m_a as for the CIEs. Derivation:
   /// docs/contact.md Sect. 8.
   double omega2_bound(const double* mass) const override {
-    if (!enabled()) return 0.0;
-    const double hmin = min_face_height();
-    if (!std::isfinite(hmin)) return 0.0;
-    double kpl = 0.0;
-    for (const Platen& p : platens) kpl = std::max(kpl, p.penalty);
-    std::vector<Eigen::Matrix3d> S(static_cast<std::size_t>(topo.n_nodes), Eigen::Matrix3d::Zero());
-    std::vector<std::uint8_t> used(static_cast<std::size_t>(topo.n_nodes), 0);
-    for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
-      for (int j = 0; j < 4; ++j) {
-        if (!face_may_touch(e, j)) continue;
-        const double A = topo.elem_area[static_cast<std::size_t>(4 * e + j)];
-        const double h = 3.0 * topo.elem_volume[static_cast<std::size_t>(e)] / A;
-        const double kn = (4.0 * params.eps_p * (1.0 / h + 1.0 / hmin) + kpl) * A / 3.0;
-        const double ks = 4.0 * params.kt_ratio * 8.0 * params.eps_p / h * A / 3.0;
-        const std::int32_t* en = &topo.elem_nodes[static_cast<std::size_t>(4 * e)];
-        const std::int32_t a = en[(j + 1) % 4], b = en[(j + 2) % 4], c = en[(j + 3) % 4];
-        Eigen::Vector3d n = Eigen::Vector3d::Zero();
-        // reference normal of face j from the element's reference geometry (node positions at set-up)
-        n = (ref_x(b) - ref_x(a)).cross(ref_x(c) - ref_x(a));
-        n /= n.norm();
-        const Eigen::Matrix3d Sf = ks * Eigen::Matrix3d::Identity() + (kn - ks) * n * n.transpose();
-        for (const std::int32_t v : {a, b, c}) {
-          S[static_cast<std::size_t>(v)] += Sf;
-          used[static_cast<std::size_t>(v)] = 1;
-        }
-      }
+    const std::vector<Eigen::Matrix3d> S = face_springs();
     double w2 = 0.0;
-    for (std::ptrdiff_t v = 0; v < topo.n_nodes; ++v) {
-      if (!used[static_cast<std::size_t>(v)]) continue;
+    for (std::size_t v = 0; v < S.size(); ++v) {
+      if (S[v].isZero(0.0)) continue;
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-      es.computeDirect(S[static_cast<std::size_t>(v)], Eigen::EigenvaluesOnly);
+      es.computeDirect(S[v], Eigen::EigenvaluesOnly);
       w2 = std::max(w2, 2.0 * es.eigenvalues().maxCoeff() / mass[v]);
     }
     return w2;
+  }
+
+  /// The bound's model as an operator: a grounded spring 2 S_a at every node. A spring k
+  /// between nodes a and b, [k -k; -k k], is below diag(2k, 2k) (their difference [k k; k k] is
+  /// positive semi-definite), so these springs bound any set of the face springs in contact.
+  bool add_stiffness(const double* v, double* Kv) const override {
+    const std::vector<Eigen::Matrix3d> S = face_springs();
+    for (std::size_t a = 0; a < S.size(); ++a)
+      Eigen::Map<Eigen::Vector3d>(Kv + 3 * a) += 2.0 * S[a] * Eigen::Map<const Eigen::Vector3d>(v + 3 * a);
+    return true;
   }
 
  private:
@@ -424,6 +409,32 @@ class Driver : public core::ForceTerm {
     double s = 0.0;
     for (std::ptrdiff_t i = 0; i < n; ++i) s += a[i];
     return s;
+  }
+
+  // Per node S_a = sum over its faces that may touch of A/3 (k_n n n^T + k_s (I - n n^T)) with
+  // the reference normals (docs/contact.md Sect. 8); zero at the other nodes.
+  std::vector<Eigen::Matrix3d> face_springs() const {
+    std::vector<Eigen::Matrix3d> S(static_cast<std::size_t>(topo.n_nodes), Eigen::Matrix3d::Zero());
+    if (!enabled()) return S;
+    const double hmin = min_face_height();
+    if (!std::isfinite(hmin)) return S;
+    double kpl = 0.0;
+    for (const Platen& p : platens) kpl = std::max(kpl, p.penalty);
+    for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
+      for (int j = 0; j < 4; ++j) {
+        if (!face_may_touch(e, j)) continue;
+        const double A = topo.elem_area[static_cast<std::size_t>(4 * e + j)];
+        const double h = 3.0 * topo.elem_volume[static_cast<std::size_t>(e)] / A;
+        const double kn = (4.0 * params.eps_p * (1.0 / h + 1.0 / hmin) + kpl) * A / 3.0;
+        const double ks = 4.0 * params.kt_ratio * 8.0 * params.eps_p / h * A / 3.0;
+        const std::int32_t* en = &topo.elem_nodes[static_cast<std::size_t>(4 * e)];
+        const std::int32_t a = en[(j + 1) % 4], b = en[(j + 2) % 4], c = en[(j + 3) % 4];
+        Eigen::Vector3d n = (ref_x(b) - ref_x(a)).cross(ref_x(c) - ref_x(a));
+        n /= n.norm();
+        const Eigen::Matrix3d Sf = ks * Eigen::Matrix3d::Identity() + (kn - ks) * n * n.transpose();
+        for (const std::int32_t v : {a, b, c}) S[static_cast<std::size_t>(v)] += Sf;
+      }
+    return S;
   }
 
   bool face_may_touch(std::ptrdiff_t e, int j) const {

@@ -62,6 +62,10 @@ class ForceTerm {
   /// Upper bound of the squared highest frequency the term adds (Weyl: the solver adds the
   /// bounds of all terms to the bulk's), for nodal masses mass[n_nodes] [1/s^2].
   virtual double omega2_bound(const double* mass) const = 0;
+  /// The stiffness model behind omega2_bound as an operator: adds K v to Kv [n_nodes*3] and
+  /// returns true; false (nothing added) if the term has none, and the assembled estimate of
+  /// the time step (solver/stable_step.hpp) then adds its bound instead. Serial, fixed order.
+  virtual bool add_stiffness(const double* /*v*/, double* /*Kv*/) const { return false; }
   /// False if the term acts only on nodes outside the bulk cells (a membrane): the solver then
   /// leaves it out of the fused bulk sweep.
   virtual bool on_bulk_nodes() const { return true; }
