@@ -72,6 +72,11 @@ SPECIMEN = Section({
                "ours: the demo's 30-minute budget (docs/triaxial.md); the paper: ~4.5 mm, 10-node tets"),
     "order": Param(1, doc="element order (1: 4-node, 2: 10-node tets)", check=one_of(1, 2), source="ours; the paper: 2"),
     "h_relative": Param(False, doc="h is a fraction of each particle's d_eq"),
+    "mass_scaling_quantile": Param(0.99, "-", "selective mass scaling: elements whose bound omega_e^2 exceeds this quantile "
+                                   "of all elements' get mass added down to it (fdem.physics.bulk.with_mass_scaling; the "
+                                   "added fraction is in the summary); 1 = off", interval(0.5, 1.0),
+                                   "ours: a quasi-static test; the slivers of the hull meshes would set the step "
+                                   "(demo sample, h = 8 mm: dt x 3.3 for 0.18 % added mass, docs/triaxial.md)"),
 }, doc="The particles' mesh of the triaxial test (from the sample's hulls).", validate=_check_specimen)
 
 
@@ -185,6 +190,9 @@ class TriaxialTest:
         self.breakable = coh["enabled"] and coh["breakable"] != "none"
         model, cohesive = bulk_mod.build_breakable_model(particles, sp["order"], cfg["material"], coh, seed=cfg["run"]["seed"],
                                                          bulk_viscosity=cfg["damping"]["bulk_viscosity"], extra_nodes=(mesh.X, own))
+        self.added_mass = 0.0
+        if sp["mass_scaling_quantile"] < 1:
+            model, self.added_mass = bulk_mod.with_mass_scaling(model, float(np.quantile(model.omega2_elements, sp["mass_scaling_quantile"])))
         n_part = int(model.layout.n_nodes - mesh.n_nodes)
         X = model.layout.X
         membrane = membrane_mod.build_membrane(mesh, m, X, n_part)
@@ -440,6 +448,10 @@ class _Columns(Term):
 
     def columns(self, run, e):
         return self.test.measure(e)
+
+    def summary(self, run, rows):
+        return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
+                "added_mass_fraction": self.test.added_mass}
 
 
 def add_parser(sub, common) -> None:

@@ -125,9 +125,17 @@ def _options(h: float | None) -> dict:
     return opts
 
 
+# gmsh's optimizer reworks the tets of quality (gamma) below this threshold (gmsh's default:
+# 0.3). Hull meshes get 0.7: their slivers set the stable step of breakable assemblies (bulk,
+# CIEs and the contact model of the thinnest element). Measured on the demo sample at h = 8 mm:
+# the worst element's step x 1.9 and the triaxial run's step 2.60e-9 -> 6.15e-9 s (x 2.36), 5 %
+# fewer tets, deterministic, meshing time unchanged (docs/performance.md).
+HULL_OPTIMIZE_THRESHOLD = 0.7
+
+
 @contextlib.contextmanager
-def _gmsh_model(h: float | None = None):
-    """Yield the gmsh module with a fresh current model and fdem's options set."""
+def _gmsh_model(h: float | None = None, extra: dict | None = None):
+    """Yield the gmsh module with a fresh current model and fdem's options set (plus ``extra``)."""
     import gmsh     # imported here: importing gmsh resets the SIGINT handler
     own = not _gmsh_initialized(gmsh)
     saved, previous = {}, None
@@ -136,7 +144,7 @@ def _gmsh_model(h: float | None = None):
     else:
         previous = gmsh.model.getCurrent()
     try:
-        for name, value in _options(h).items():
+        for name, value in {**_options(h), **(extra or {})}.items():
             if not own:
                 saved[name] = gmsh.option.getNumber(name)
             gmsh.option.setNumber(name, value)
@@ -463,7 +471,7 @@ def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: 
     the default size distribution (mean tet edge 4.5 mm; paper Sect. 4.1: ~350 at ~4 mm).
     """
     hulls, pls = _polyhedra_input(hulls, placements, h, order, h_relative)
-    with _gmsh_model(None if h_relative else h) as gmsh:
+    with _gmsh_model(None if h_relative else h, {"Mesh.OptimizeThreshold": HULL_OPTIMIZE_THRESHOLD}) as gmsh:
         assembly = gmsh.model.getCurrent()
         # gmsh 4.8 carries some state of the last model it meshed into the next, even across
         # finalize/initialize (the first hull came out 1 ulp different on a second call): mesh

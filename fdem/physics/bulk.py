@@ -261,13 +261,13 @@ def with_mass_scaling(model: BulkModel, omega2_cap: float) -> tuple[BulkModel, f
     """Selective mass scaling: every element whose bound omega_e^2 exceeds ``omega2_cap`` gets
     its own lumped masses multiplied by omega_e^2 / omega2_cap, so that no element bound is above
     the cap (omega^2 scales as 1/m) and, by Irons' theorem, neither is the assembled bulk's. The
-    nodal masses gain the added element masses. For preparation runs only (packing): the few
-    sliver elements of a coarse hull mesh no longer set the step. Returns the model and the added
-    mass as a fraction of the total."""
+    nodal masses gain the added element masses (any layout: continuous, broken or mixed; nodes
+    of no cell keep theirs). For quasi-static runs (the packing, the triaxial test): the few
+    sliver elements of a hull mesh no longer set the step (with CIEs and contact too: their
+    frequencies at a sliver's nodes fall with its mass). Returns the model and the added mass as a
+    fraction of the total."""
     if not omega2_cap > 0:
         raise ConfigError(f"mass scaling: the cap of omega^2 must be positive, got {omega2_cap}")
-    if model.layout.broken:
-        raise ConfigError("mass scaling: for a continuous layout only (the packing mesh)")
     factor = np.maximum(1.0, model.omega2_elements / omega2_cap)
     element_mass = model.element_mass * factor[:, None]
     mass = model.mass.copy()
