@@ -375,6 +375,45 @@ def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=pri
     return out
 
 
+def bench_crushing(threads=(1, 2), steps: int = 0, log=print) -> list[dict]:
+    """The default crushing run's model (`fdem crush`: 673 P2 tets with CIEs, contact, platens)
+    from its start, ``steps`` steps (0 = 3000) on every thread count: steps per second and the
+    per-step split (bulk forces with the node update, the CIEs, contact with its broad and
+    narrow phase, platens), and whether the threads give the same doubles."""
+    from fdem import config
+    from fdem.experiments import crushing
+
+    n_steps = steps or 3000
+    out, states = [], {}
+    for nt in threads:
+        cfg = config.load(crushing.CRUSH, None, [f"run.threads={nt}"], None)
+        run = crushing.CrushRun(cfg).engine
+        drv = run.contact.driver
+        st0, ts0 = drv.stats(), dict(run.solver.term_seconds)
+        t0 = time.perf_counter()
+        run.solver.advance(n_steps)
+        t_step = (time.perf_counter() - t0) / n_steps
+        st1, ts1 = drv.stats(), dict(run.solver.term_seconds)
+        per = {k: (ts1[k] - ts0.get(k, 0.0)) / n_steps for k in ts1}
+        states[nt] = np.array(run.solver.x)
+        out.append({"case": "crushing", "order": 2, "cells": run.model.n_cells, "cies": run.cohesive.n_cie, "threads": nt,
+                    "steps": n_steps, "dt_s": run.dt, "steps_per_s": 1.0 / t_step, "time_per_step_s": t_step,
+                    "bulk_and_update_s": t_step - sum(per.values()), "cohesive_s": per.get("cohesive", 0.0),
+                    "contact_s": per.get("contact", 0.0), "broad_phase_s": (st1["t_search"] - st0["t_search"]) / n_steps,
+                    "narrow_phase_s": (st1["t_narrow"] - st0["t_narrow"]) / n_steps,
+                    "other_terms_s": sum(v for k, v in per.items() if k not in ("cohesive", "contact"))})
+    identical = all(np.array_equal(states[threads[0]], x) for x in states.values())
+    for r in out:
+        r["bitwise_identical_threads"] = identical
+        if log:
+            log(f"crushing (default run, first {r['steps']} steps): {r['cells']} P2 tets + {r['cies']} CIEs, {r['threads']} thread(s): "
+                f"{r['steps_per_s']:.0f} steps/s; per step {1e6 * r['time_per_step_s']:.0f} us = bulk+update "
+                f"{1e6 * r['bulk_and_update_s']:.0f}, CIEs {1e6 * r['cohesive_s']:.0f}, contact {1e6 * r['contact_s']:.0f} "
+                f"(broad {1e6 * r['broad_phase_s']:.0f}, narrow {1e6 * r['narrow_phase_s']:.0f}), other terms "
+                f"{1e6 * r['other_terms_s']:.0f}; identical across threads: {identical}")
+    return out
+
+
 def bench_time_step(sample_dir=None, log=print) -> list[dict]:
     """The stable step of the default crushing run (`fdem crush`) and of the packing model on a
     packed sample, from the sum of bounds and from the assembled estimate (fdem.run.time_step):
@@ -421,6 +460,7 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("--no-contact", action="store_true", help="skip the contact benchmark")
     p.add_argument("--no-packed-sample", action="store_true", help="skip the packed-sample benchmark")
     p.add_argument("--no-time-step", action="store_true", help="skip the stable-step comparison (bounds against assembled)")
+    p.add_argument("--no-crushing", action="store_true", help="skip the crushing-run case (cost split of `fdem crush`'s model)")
     p.add_argument("--sample", default=None, help="sample folder of the packed-sample case (default: tests/data/tiny_sample)")
     p.set_defaults(func=_command)
 
@@ -433,6 +473,8 @@ def _command(args) -> int:
                         cohesive=not args.no_cohesive, contact=not args.no_contact)
     if not args.no_packed_sample:
         results += bench_packed_sample(args.sample, threads=args.threads, steps=args.steps, log=None if args.json else print)
+    if not args.no_crushing:
+        results += bench_crushing(threads=args.threads, steps=args.steps, log=None if args.json else print)
     if not args.no_time_step:
         results += bench_time_step(args.sample, log=None if args.json else print)
     if args.json:
