@@ -83,6 +83,11 @@ def test_short_breakable_run_balances_its_energy_and_keeps_the_grains_inside(run
     assert set(split["terms"]) == {"cohesive", "contact", "membrane", "membrane_contact", "pressure"}
     parts = [*split["terms"].values(), split["bulk_and_update"], split["python"]]
     assert min(parts) >= 0 and sum(parts) == pytest.approx(s["wall_s"], rel=1e-9)
+    # the mass scaling of the slivers (specimen.mass_scaling_quantile = 0.99) is reported
+    assert s["mass_scaling_quantile"] == 0.99 and 0 < s["added_mass_fraction"] < 0.01
+    # and the step came from the assembled estimate, never above the bounds'
+    assert s["step_estimate"] == "assembled" and s["lanczos_converged"]
+    assert s["omega2_max_per_s2"] <= s["omega2_bounds_per_s2"]
 
 
 def test_unbreakable_run_from_the_same_packing_has_no_cohesive_elements_and_balances(tmp_path, runs):
