@@ -298,6 +298,26 @@ def bench_contact(sizes=(1_000, 10_000), threads=(1, 2), steps: int = 0, log=pri
     return out
 
 
+def _step_split(run, drv, st0: dict, ts0: dict, t_step: float, n_steps: int) -> tuple[dict, dict]:
+    """The per-step wall time of each term over the last n_steps (from the solver's term timers
+    and the contact driver's stats at the start, st0 and ts0), and the common split keys: bulk
+    with the node update (the rest of the step), contact with its broad and narrow phase."""
+    st1, ts1 = drv.stats(), dict(run.solver.term_seconds)
+    per = {k: (ts1[k] - ts0.get(k, 0.0)) / n_steps for k in ts1}
+    return per, {"time_per_step_s": t_step, "steps_per_s": 1.0 / t_step, "bulk_and_update_s": t_step - sum(per.values()),
+                 "contact_s": per.get("contact", 0.0), "broad_phase_s": (st1["t_search"] - st0["t_search"]) / n_steps,
+                 "narrow_phase_s": (st1["t_narrow"] - st0["t_narrow"]) / n_steps}
+
+
+def _mark_thread_identity(out: list[dict], states: dict) -> bool:
+    """Sets bitwise_identical_threads on every row: the final positions of all thread counts equal."""
+    first = next(iter(states.values()))
+    identical = all(np.array_equal(first, x) for x in states.values())
+    for r in out:
+        r["bitwise_identical_threads"] = identical
+    return identical
+
+
 def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=print) -> list[dict]:
     """The packing model (fdem.experiments.sample.Packer: coarse unbreakable P1 hull meshes,
     frictionless contact, bottom and top platens, the cylinder wall, gravity) on a packed sample
@@ -339,7 +359,8 @@ def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=pri
             pairs.append(st["pairs"] + st["platen_pairs"])
             touching.append(st["touching"] + st["touching_platen"])
         t_step = (time.perf_counter() - t0) / n_steps
-        st1, ts1 = drv.stats(), dict(run.solver.term_seconds)
+        st1 = drv.stats()
+        per, split = _step_split(run, drv, st0, ts0, t_step, n_steps)
         states[nt] = np.array(run.solver.x)
         bulk_only = model_mod.make_solver(packer.model, run.dt)
         bulk_only.set_velocity(np.asarray(run.solver.v))
@@ -347,23 +368,18 @@ def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=pri
         t0 = time.perf_counter()
         bulk_only.advance(n_steps)
         t_bulk = (time.perf_counter() - t0) / n_steps
-        per = {k: (ts1[k] - ts0.get(k, 0.0)) / n_steps for k in ts1}
-        t_contact = per.get("contact", 0.0)
+        t_contact = split["contact_s"]
         r = {"case": "packed_sample", "order": 1, "cells": packer.model.n_cells, "particles": len(smp), "threads": nt,
-             "steps": n_steps, "dt_s": run.dt, "added_mass_fraction": packer.added_mass, "steps_per_s": 1.0 / t_step,
-             "time_per_step_s": t_step, "bulk_time_per_step_s": t_bulk,
-             "bulk_and_update_s": t_step - sum(per.values()), "contact_s": t_contact,
-             "broad_phase_s": (st1["t_search"] - st0["t_search"]) / n_steps,
-             "narrow_phase_s": (st1["t_narrow"] - st0["t_narrow"]) / n_steps, "wall_s": per.get("wall", 0.0),
+             "steps": n_steps, "dt_s": run.dt, "added_mass_fraction": packer.added_mass, **split,
+             "bulk_time_per_step_s": t_bulk, "wall_s": per.get("wall", 0.0),
              "candidate_pairs_mean": float(np.mean(pairs)), "touching_mean": float(np.mean(touching)),
              "exact_tests_mean": (st1["exact_tests"] - st0["exact_tests"]) / n_steps,
              "searches": int(st1["searches"] - st0["searches"]),
              "fdem_contact_pair_steps_per_s": float(np.mean(pairs)) / t_contact if t_contact > 0 else math.nan,
              "contact_vs_bulk": t_contact / t_bulk}
         out.append(r)
-    identical = all(np.array_equal(states[threads[0]], x) for x in states.values())
+    identical = _mark_thread_identity(out, states)
     for r in out:
-        r["bitwise_identical_threads"] = identical
         if log:
             log(f"packed sample: {r['particles']} particles, {r['cells']} P1 tets, {r['threads']} thread(s): "
                 f"{r['steps_per_s']:.0f} steps/s (dt {r['dt_s']:.2e} s, added mass {100 * r['added_mass_fraction']:.2f} %); "
@@ -393,18 +409,13 @@ def bench_crushing(threads=(1, 2), steps: int = 0, log=print) -> list[dict]:
         t0 = time.perf_counter()
         run.solver.advance(n_steps)
         t_step = (time.perf_counter() - t0) / n_steps
-        st1, ts1 = drv.stats(), dict(run.solver.term_seconds)
-        per = {k: (ts1[k] - ts0.get(k, 0.0)) / n_steps for k in ts1}
+        per, split = _step_split(run, drv, st0, ts0, t_step, n_steps)
         states[nt] = np.array(run.solver.x)
         out.append({"case": "crushing", "order": 2, "cells": run.model.n_cells, "cies": run.cohesive.n_cie, "threads": nt,
-                    "steps": n_steps, "dt_s": run.dt, "steps_per_s": 1.0 / t_step, "time_per_step_s": t_step,
-                    "bulk_and_update_s": t_step - sum(per.values()), "cohesive_s": per.get("cohesive", 0.0),
-                    "contact_s": per.get("contact", 0.0), "broad_phase_s": (st1["t_search"] - st0["t_search"]) / n_steps,
-                    "narrow_phase_s": (st1["t_narrow"] - st0["t_narrow"]) / n_steps,
+                    "steps": n_steps, "dt_s": run.dt, **split, "cohesive_s": per.get("cohesive", 0.0),
                     "other_terms_s": sum(v for k, v in per.items() if k not in ("cohesive", "contact"))})
-    identical = all(np.array_equal(states[threads[0]], x) for x in states.values())
+    identical = _mark_thread_identity(out, states)
     for r in out:
-        r["bitwise_identical_threads"] = identical
         if log:
             log(f"crushing (default run, first {r['steps']} steps): {r['cells']} P2 tets + {r['cies']} CIEs, {r['threads']} thread(s): "
                 f"{r['steps_per_s']:.0f} steps/s; per step {1e6 * r['time_per_step_s']:.0f} us = bulk+update "
