@@ -6,13 +6,13 @@ import csv
 import json
 import math
 
+import dense_system
 import meshio
 import numpy as np
 import pytest
 
 from fdem import _kernels, cli
 from fdem.physics import cohesive
-from fdem import config
 from fdem.geometry import meshing
 from fdem.physics import bulk as model
 from fdem.fem import dolfinx_backend as B
@@ -144,23 +144,7 @@ def test_stable_time_step_bound_is_above_the_true_highest_frequency():
     printed: it is too small because a node carries several interface springs."""
     pm = meshing.generate_box([0.02, 0.02, 0.02], 0.012, order=1)
     bm, cm = model.build_breakable_model(pm, 1, MAT, {**COH, "ft_cov": 0.0})
-    X = bm.layout.X.ravel()
-    n = X.size
-    eps = 1e-10
-    K = np.zeros((n, n))
-    for j in range(n):
-        d = np.zeros(n)
-        d[j] = eps
-        cols = []
-        for sgn in (1, -1):
-            x = (X + sgn * d).reshape(-1, 3)
-            e = cm.elements.copy()
-            e.update(x, 0.0)
-            cols.append(bm.bulk.internal_force(x).ravel() + e.forces().ravel())
-        K[:, j] = (cols[0] - cols[1]) / (2 * eps)
-    s = 1 / np.sqrt(np.repeat(bm.mass, 3))
-    A = s[:, None] * K * s[None, :]
-    exact = np.linalg.eigvalsh(0.5 * (A + A.T)).max()
+    exact = dense_system.largest_eigenvalue(dense_system.stiffness(bm, cm), bm.mass)
     dt = bm.stable_time_step(cm)
     dt_exact = 2 / math.sqrt(exact)
     dt_single = 2 / math.sqrt(bm.omega2_elements.max() + cm.elements.omega2_single_spring(bm.mass))

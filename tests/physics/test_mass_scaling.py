@@ -3,9 +3,9 @@ scaling no element bound omega_e^2 exceeds the cap, the nodal masses gain exactl
 element masses, and the assembled system's highest frequency (dense eigen-solve of M^-1 K, K by
 central differences of the C++ internal force) stays below the cap (Irons' theorem) while it
 was above it before: the critical step grows by the factor the cap promises."""
+import dense_system
 import numpy as np
 import pytest
-import scipy.linalg
 
 from fdem.errors import ConfigError
 from fdem.geometry import meshing, polyhedra
@@ -23,18 +23,7 @@ def hull_model():
 
 
 def highest_omega2(model, mass):
-    X = model.layout.X
-    n = X.size
-    K = np.empty((n, n))
-    h = 1e-9
-    for i in range(n):  # K by central differences at the reference state (linear there)
-        xp, xm = X.copy().ravel(), X.copy().ravel()
-        xp[i] += h
-        xm[i] -= h
-        K[:, i] = (model.bulk.internal_force(xp.reshape(X.shape)).ravel() - model.bulk.internal_force(xm.reshape(X.shape)).ravel()) / (2 * h)
-    K = 0.5 * (K + K.T)
-    m = np.repeat(mass, 3)
-    return float(scipy.linalg.eigh(K, np.diag(m), eigvals_only=True).max())
+    return dense_system.largest_eigenvalue(dense_system.stiffness(model, eps=1e-9), mass)
 
 
 def test_no_element_above_the_cap_and_the_mass_added_is_the_element_masses(hull_model):

@@ -5,6 +5,7 @@ contact stiffness, and runs at the chosen step that stay stable."""
 
 import math
 
+import dense_system
 import numpy as np
 import pytest
 
@@ -22,28 +23,6 @@ CON = {**CONTACT.defaults(), "enabled": True, "eps_p": 40e9,
        "friction": {"particle_particle": 0.0, "particle_platen": 0.0, "broken_interface": 0.0}}
 
 
-def dense_bulk_and_cie(bm, cm, eps=1e-10):
-    """K of the real kernels by central differences of their forces (the bulk's internal force,
-    the CIE update on a fresh copy), column by column."""
-    X = bm.layout.X.ravel()
-    n = X.size
-    K = np.zeros((n, n))
-    for j in range(n):
-        d = np.zeros(n)
-        d[j] = eps
-        cols = []
-        for sgn in (1, -1):
-            x = (X + sgn * d).reshape(-1, 3)
-            f = bm.bulk.internal_force(x).ravel()
-            if cm is not None:
-                e = cm.elements.copy()
-                e.update(x, 0.0)
-                f = f + e.forces().ravel()
-            cols.append(f)
-        K[:, j] = (cols[0] - cols[1]) / (2 * eps)
-    return 0.5 * (K + K.T)
-
-
 def dense_operator(term, n_nodes):
     """The columns of a term's stiffness model (ForceTerm.stiffness_action)."""
     n = 3 * n_nodes
@@ -53,11 +32,6 @@ def dense_operator(term, n_nodes):
         e[j] = 1.0
         K[:, j] = term.stiffness_action(e.reshape(-1, 3)).ravel()
     return K
-
-
-def largest(K, mass):
-    s = 1 / np.sqrt(np.repeat(mass, 3))
-    return float(np.linalg.eigvalsh(s[:, None] * K * s[None, :]).max())
 
 
 def two_boxes(order, h=0.01):
@@ -85,10 +59,10 @@ def test_assembled_estimate_is_above_the_dense_largest_eigenvalue_and_within_10_
     terms = [t for t in (cm, con) if t is not None]
     solver = model.make_solver(bm, 0.0, *([cm, con] if cm or con else []))
     est = time_step.estimate(bm, terms, solver, "assembled")
-    K = dense_bulk_and_cie(bm, cm)
+    K = dense_system.stiffness(bm, cm)
     if con is not None:
         K = K + dense_operator(con.driver, bm.layout.n_nodes)
-    exact = largest(K, bm.mass)
+    exact = dense_system.largest_eigenvalue(K, bm.mass)
     print(f"[ measured ] {case}: {bm.n_cells} tets, {3 * bm.layout.n_nodes} dofs: estimate / dense = {est.omega2 / exact:.4f}, "
           f"bounds / dense = {est.omega2_bounds / exact:.3f}, {est.iterations} Lanczos steps")
     assert est.converged
@@ -154,7 +128,7 @@ def test_a_run_at_the_assembled_step_is_stable_and_one_above_the_true_limit_is_n
     solver = model.make_solver(bm, 0.0, cm)
     est = time_step.estimate(bm, [cm], solver, "assembled")
     dt_est = model.critical_step(est.omega2, 0.0)
-    dt_true = 2 / math.sqrt(largest(dense_bulk_and_cie(bm, cm), bm.mass))
+    dt_true = 2 / math.sqrt(dense_system.largest_eigenvalue(dense_system.stiffness(bm, cm), bm.mass))
     X = bm.layout.X
 
     def stretch(dt):
