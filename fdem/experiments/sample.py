@@ -188,9 +188,7 @@ class Packer:
         self.particles = generate_polyhedra(hulls, packing.placements, p["h_relative"], order=1, h_relative=True)
         material = {"law": "neo-hookean", "E": p["E"], "nu": p["nu"], "rho": p["rho"]}
         model = bulk_mod.build_bulk_model(self.particles, 1, material, broken=False)
-        self.added_mass = 0.0
-        if p["mass_scaling_quantile"] < 1:
-            model, self.added_mass = bulk_mod.with_mass_scaling(model, float(np.quantile(model.omega2_elements, p["mass_scaling_quantile"])))
+        model, self.added_mass = bulk_mod.with_mass_scaling_above(model, p["mass_scaling_quantile"])
         X = model.layout.X
         top = float(X[:, 2].max()) + s["gap"]
         platens = {"bottom": {**PLATEN.defaults(), "at": "point", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},

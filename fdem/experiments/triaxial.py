@@ -190,9 +190,7 @@ class TriaxialTest:
         self.breakable = coh["enabled"] and coh["breakable"] != "none"
         model, cohesive = bulk_mod.build_breakable_model(particles, sp["order"], cfg["material"], coh, seed=cfg["run"]["seed"],
                                                          bulk_viscosity=cfg["damping"]["bulk_viscosity"], extra_nodes=(mesh.X, own))
-        self.added_mass = 0.0
-        if sp["mass_scaling_quantile"] < 1:
-            model, self.added_mass = bulk_mod.with_mass_scaling(model, float(np.quantile(model.omega2_elements, sp["mass_scaling_quantile"])))
+        model, self.added_mass = bulk_mod.with_mass_scaling_above(model, sp["mass_scaling_quantile"])
         n_part = int(model.layout.n_nodes - mesh.n_nodes)
         X = model.layout.X
         membrane = membrane_mod.build_membrane(mesh, m, X, n_part)

@@ -274,3 +274,11 @@ def with_mass_scaling(model: BulkModel, omega2_cap: float) -> tuple[BulkModel, f
     np.add.at(mass, model.layout.cell_nodes, element_mass - model.element_mass)
     added = float(mass.sum() - model.mass.sum()) / float(model.mass.sum())
     return _bulk_on_layout(model.particles, model.layout, mass, element_mass, model.material, model.bulk_viscosity), added
+
+
+def with_mass_scaling_above(model: BulkModel, quantile: float) -> tuple[BulkModel, float]:
+    """with_mass_scaling with the cap at this quantile of the element bounds (the experiments'
+    ``mass_scaling_quantile``); quantile >= 1 leaves the model as it is (added mass 0)."""
+    if quantile >= 1:
+        return model, 0.0
+    return with_mass_scaling(model, float(np.quantile(model.omega2_elements, quantile)))
