@@ -32,6 +32,7 @@
 
 #include "fdem/contact/broad_phase.hpp"
 #include "fdem/cohesive/elements.hpp"
+#include "fdem/core/node_force_scatter.hpp"
 #include "fdem/core/slot_gather.hpp"
 #include "fdem/core/term.hpp"
 #include "fdem/contact/platens.hpp"
@@ -199,10 +200,10 @@ class Driver : public core::ForceTerm {
   }
 
   /// Adds the contact force on node n (gathered in the fixed slot order) to out[3].
-  void node_force(std::ptrdiff_t n, double* out) const { dense_.add_node_force(n, node_force_.data(), out); }
+  void node_force(std::ptrdiff_t n, double* out) const { scatter_.table().add_node_force(n, scatter_.force(), out); }
 
   /// f[node*3 + d] += scale x contact force (all nodes).
-  void add_forces(double* f, double scale) const { dense_.add_forces(node_force_.data(), f, scale); }
+  void add_forces(double* f, double scale) const { scatter_.table().add_forces(scatter_.force(), f, scale); }
 
   double penalty_energy() const { return e_penalty_; }   ///< U of all couples at the last update [J]
   double spring_energy() const { return e_spring_; }     ///< friction springs at the last update [J]
@@ -222,7 +223,7 @@ class Driver : public core::ForceTerm {
     const bool coh = cie_ && cie_->n_cie > 0;
     update(s.x, s.v_half, s.dt, s.t, coh ? cie_->broken.data() : nullptr, coh ? cie_->n_cie : 0, coh ? cie_->softened.data() : nullptr);
   }
-  core::GatherView forces() const override { return {&dense_, node_force_.data(), 1.0}; }
+  core::GatherView forces() const override { return scatter_.view(); }
   core::TermEnergy energy() const override { return {platen_work(), stored_energy(), 0.0, friction_dissipation()}; }
   void begin(const core::StepState&) override { reset_work(); }
   void save(core::Archive& a) const override {
@@ -393,10 +394,7 @@ class Driver : public core::ForceTerm {
   // Force slots: tet-tet q -> slots 8q..8q+7 (a's nodes, then b's); platen pair r -> 8 n_pairs + 4r + k.
   std::vector<double> slot_force_;
   std::vector<double> box_, plane_;  // per-step element bounds (element_bounds), not state
-  core::SlotGather dense_;             // one slot per node with contact slots, over node_force_
-  std::vector<std::int32_t> dense_nodes_, touched_;
-  std::vector<double> node_force_;     // [node*3] the contact forces of the last update
-  std::vector<std::uint8_t> node_touched_;
+  core::NodeForceScatter scatter_;     // the contact forces of the last update, per node
   std::size_t exact_tests_ = 0;        // tet pairs that reached tet_tet_contact, cumulative (not state)
   std::shared_ptr<const cohesive::Elements> cie_;
   std::vector<Eigen::Vector3d> u_now_, du_platen_;
@@ -541,45 +539,19 @@ class Driver : public core::ForceTerm {
     return topo.elem_nodes[4 * static_cast<std::size_t>(ppairs_[r].elem) + k];
   }
 
-  // The solver gathers the contact forces from node_force_, one slot per node of a candidate
-  // couple: after every narrow phase, the couples in contact (a few of the candidates) add their
-  // slots there in slot order, so each node's sum is that of all its slots (the others are zero)
-  // without reading the idle candidates' slots every step.
+  // The solver reads the contact forces per node (core/node_force_scatter.hpp): the table has
+  // a slot for every node of a candidate couple; the couples in contact add theirs after every
+  // narrow phase.
   void build_dense_gather() {
-    node_touched_.assign(static_cast<std::size_t>(topo.n_nodes), 0);  // here: "has a slot"
-    const std::size_t n_slots = 8 * pairs_.size() + 4 * ppairs_.size();
-    for (std::size_t s = 0; s < n_slots; ++s) node_touched_[static_cast<std::size_t>(slot_node(s))] = 1;
-    dense_nodes_.clear();
-    for (std::ptrdiff_t n = 0; n < topo.n_nodes; ++n)
-      if (node_touched_[static_cast<std::size_t>(n)]) dense_nodes_.push_back(static_cast<std::int32_t>(n));
-    dense_.build(topo.n_nodes, dense_nodes_.size(), [&](std::size_t k) { return dense_nodes_[k]; },
-                 [&](std::size_t k) { return 3 * static_cast<std::size_t>(dense_nodes_[k]); }, [](std::size_t) { return true; });
-    node_force_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);
-    node_touched_.assign(static_cast<std::size_t>(topo.n_nodes), 0);
-    touched_.clear();
+    scatter_.build(topo.n_nodes, 8 * pairs_.size() + 4 * ppairs_.size(), [&](std::size_t s) { return slot_node(s); });
   }
   void scatter_forces() {
-    for (const std::int32_t n : touched_) {
-      for (int d = 0; d < 3; ++d) node_force_[3 * static_cast<std::size_t>(n) + d] = 0.0;
-      node_touched_[static_cast<std::size_t>(n)] = 0;
-    }
-    touched_.clear();
+    scatter_.clear();
     const std::size_t n_tt = pairs_.size(), nq = q_touch_.size();
     for (std::size_t q = 0; q < nq; ++q) {
       if (!q_touch_[q]) continue;
       const std::size_t first = q < n_tt ? 8 * q : 8 * n_tt + 4 * (q - n_tt), n_slot = q < n_tt ? 8 : 4;
-      for (std::size_t s = first; s < first + n_slot; ++s) {
-        const std::int32_t n = slot_node(s);
-        double* o = &node_force_[3 * static_cast<std::size_t>(n)];
-        const double* f = &slot_force_[3 * s];
-        o[0] += f[0];
-        o[1] += f[1];
-        o[2] += f[2];
-        if (!node_touched_[static_cast<std::size_t>(n)]) {
-          node_touched_[static_cast<std::size_t>(n)] = 1;
-          touched_.push_back(n);
-        }
-      }
+      for (std::size_t s = first; s < first + n_slot; ++s) scatter_.add(slot_node(s), &slot_force_[3 * s]);
     }
   }
 

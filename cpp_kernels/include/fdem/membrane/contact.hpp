@@ -105,6 +105,7 @@
 #include <vector>
 
 #include "fdem/contact/friction.hpp"
+#include "fdem/core/node_force_scatter.hpp"
 #include "fdem/core/slot_gather.hpp"
 #include "fdem/core/term.hpp"
 #include "fdem/membrane/law.hpp"
@@ -364,7 +365,7 @@ class ParticleContact : public core::ForceTerm {
     ++stats_.computes;
   }
 
-  core::GatherView forces() const override { return {&dense_, node_force_.data(), 1.0}; }
+  core::GatherView forces() const override { return scatter_.view(); }
   core::TermEnergy energy() const override { return {surface_work_, e_penalty_ + e_spring_, 0.0, e_friction_}; }
   // Checkpoints (core/archive.hpp): the particle surface (installed and pending), the search
   // (couples, keys, positions at the search), friction springs, per-couple state and energies.
@@ -550,12 +551,7 @@ class ParticleContact : public core::ForceTerm {
   std::vector<std::int32_t> slot_node_;   // [couple][4]
   std::vector<double> slot_force_;        // [couple][4][3]
   core::SlotGather gather_;               // node -> its couples' slots (the sums' order)
-  // The solver reads node_force_ through dense_ (one slot per node that has couple slots):
-  // after each narrow phase the couples in contact add their slots there in slot order, so each
-  // node's sum is that of gather_ (the idle couples' slots are zero) without reading them all.
-  core::SlotGather dense_;
-  std::vector<double> node_force_;        // [node][3]
-  std::vector<std::int32_t> touched_;     // nodes with a nonzero entry in node_force_
+  core::NodeForceScatter scatter_;        // what the solver reads: the couples in contact, per node
   // per couple, per step
   std::vector<double> q_energy_, q_spring_, q_diss_, q_dist_;
   std::vector<std::uint8_t> q_touch_, q_dirty_, q_bad_, q_crossed_;
@@ -1121,33 +1117,14 @@ class ParticleContact : public core::ForceTerm {
   }
 
   void build_dense() {
-    std::vector<std::uint8_t> has(static_cast<std::size_t>(n_nodes_), 0);
-    for (const std::int32_t n : slot_node_) has[static_cast<std::size_t>(n)] = 1;
-    std::vector<std::int32_t> nodes;
-    for (std::ptrdiff_t n = 0; n < n_nodes_; ++n)
-      if (has[static_cast<std::size_t>(n)]) nodes.push_back(static_cast<std::int32_t>(n));
-    dense_.build(n_nodes_, nodes.size(), [&](std::size_t k) { return nodes[k]; },
-                 [&](std::size_t k) { return 3 * static_cast<std::size_t>(nodes[k]); }, [](std::size_t) { return true; });
-    node_force_.assign(3 * static_cast<std::size_t>(n_nodes_), 0.0);
-    touched_.clear();
+    scatter_.build(n_nodes_, slot_node_.size(), [&](std::size_t s) { return slot_node_[s]; });
   }
-  void scatter_forces() {
-    for (const std::int32_t n : touched_)
-      for (int d = 0; d < 3; ++d) node_force_[3 * static_cast<std::size_t>(n) + d] = 0.0;
-    touched_.clear();
+  void scatter_forces() {  // in slot order (core/node_force_scatter.hpp)
+    scatter_.clear();
     const std::size_t nq = couples_.size();
-    for (std::size_t q = 0; q < nq; ++q) {
-      if (!q_touch_[q]) continue;  // its slots are zero (no_contact)
-      for (std::size_t s = 4 * q; s < 4 * q + 4; ++s) {
-        const std::int32_t n = slot_node_[s];
-        double* o = &node_force_[3 * static_cast<std::size_t>(n)];
-        const double* f = &slot_force_[3 * s];
-        o[0] += f[0];
-        o[1] += f[1];
-        o[2] += f[2];
-        touched_.push_back(n);  // duplicates are harmless: zeroed twice
-      }
-    }
+    for (std::size_t q = 0; q < nq; ++q)
+      if (q_touch_[q])  // the other couples' slots are zero (no_contact)
+        for (std::size_t s = 4 * q; s < 4 * q + 4; ++s) scatter_.add(slot_node_[s], &slot_force_[3 * s]);
   }
 };
 

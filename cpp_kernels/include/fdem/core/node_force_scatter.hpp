@@ -1,0 +1,62 @@
+// fdem::core::NodeForceScatter — the per-node forces of a term whose candidate couples own force
+// slots (contact, membrane contact). Most candidates do not touch; instead of letting the solver
+// read every slot every step through the full node -> slot table, the couples in contact add
+// their slots here after each narrow phase, in slot order, and the solver reads one slot per
+// node. Each node's sum is then the full table's (the idle couples' slots are zero, and adding
+// them in order changes no double): bitwise the same results, for any thread count (serial).
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "fdem/core/slot_gather.hpp"
+#include "fdem/core/term.hpp"
+
+namespace fdem::core {
+
+class NodeForceScatter {
+ public:
+  /// n_slots slots, slot s on node node_of(s): the nodes that have any get a slot in the table.
+  template <class NodeOf>
+  void build(std::ptrdiff_t n_nodes, std::size_t n_slots, NodeOf node_of) {
+    flag_.assign(static_cast<std::size_t>(n_nodes), 0);  // here: "has a slot"
+    for (std::size_t s = 0; s < n_slots; ++s) flag_[static_cast<std::size_t>(node_of(s))] = 1;
+    std::vector<std::int32_t> nodes;
+    for (std::ptrdiff_t n = 0; n < n_nodes; ++n)
+      if (flag_[static_cast<std::size_t>(n)]) nodes.push_back(static_cast<std::int32_t>(n));
+    table_.build(n_nodes, nodes.size(), [&](std::size_t k) { return nodes[k]; },
+                 [&](std::size_t k) { return 3 * static_cast<std::size_t>(nodes[k]); }, [](std::size_t) { return true; });
+    force_.assign(3 * static_cast<std::size_t>(n_nodes), 0.0);
+    flag_.assign(static_cast<std::size_t>(n_nodes), 0);  // from now on: "touched since clear()"
+    touched_.clear();
+  }
+  /// Zeroes the nodes touched since the last clear (start of a narrow phase's scatter).
+  void clear() {
+    for (const std::int32_t n : touched_) {
+      for (int d = 0; d < 3; ++d) force_[3 * static_cast<std::size_t>(n) + d] = 0.0;
+      flag_[static_cast<std::size_t>(n)] = 0;
+    }
+    touched_.clear();
+  }
+  /// Adds the 3 values f to node n (call in slot order).
+  void add(std::int32_t n, const double* f) {
+    double* o = &force_[3 * static_cast<std::size_t>(n)];
+    o[0] += f[0];
+    o[1] += f[1];
+    o[2] += f[2];
+    if (!flag_[static_cast<std::size_t>(n)]) {
+      flag_[static_cast<std::size_t>(n)] = 1;
+      touched_.push_back(n);
+    }
+  }
+  GatherView view() const { return {&table_, force_.data(), 1.0}; }
+  const SlotGather& table() const { return table_; }
+  const double* force() const { return force_.data(); }
+
+ private:
+  SlotGather table_;                 // one slot per node with couple slots, over force_
+  std::vector<double> force_;        // [node*3]
+  std::vector<std::uint8_t> flag_;
+  std::vector<std::int32_t> touched_;
+};
+
+}  // namespace fdem::core
