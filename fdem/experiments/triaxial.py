@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 import time as wallclock
 from pathlib import Path
 
@@ -220,6 +221,13 @@ class TriaxialTest:
         self.solver.set_prescribed(self.ring_dofs, np.zeros(len(self.ring_dofs)))
         self.area0 = math.pi * self.sample.radius ** 2
         self.d50 = self.sample.d50
+        self.confinement = membrane_mod.confinement_number(m, t["pressure"], self.d50)
+        if self.confinement > membrane_mod.CONFINEMENT_NUMBER_LIMIT:
+            warnings.warn(f"triaxial: membrane confinement number p d50 / (mu0 t0) = {self.confinement:.1f} > "
+                          f"{membrane_mod.CONFINEMENT_NUMBER_LIMIT:g}: a membrane this thin has folded through coarse samples "
+                          f"(docs/triaxial.md, \"Membrane thickness\"); membrane.thickness >= "
+                          f"{membrane_mod.thickness_for_confinement(m, t['pressure'], self.d50):.2e} m keeps it at the limit",
+                          stacklevel=2)
         self.eps_dot = strain_rate(cfg, self.d50)
         dt = self.engine.dt
         self.history_every = max(1, int(round(cfg["shear"]["history_strain"] / self.eps_dot / dt)))
@@ -394,7 +402,7 @@ class TriaxialTest:
 
     # --- running -----------------------------------------------------------------------------------
     def describe(self) -> str:
-        return self.engine.describe()
+        return f"{self.engine.describe()}, membrane confinement p d50 / (mu0 t0) = {self.confinement:.2f}"
 
     def checkpoint_policy(self, out_dir: Path, config_text: str) -> ckpt.Policy:
         def get_state():
@@ -449,7 +457,7 @@ class _Columns(Term):
 
     def summary(self, run, rows):
         return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
-                "added_mass_fraction": self.test.added_mass}
+                "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement}
 
 
 def add_parser(sub, common) -> None:

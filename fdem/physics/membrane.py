@@ -129,6 +129,25 @@ def contact_penalty(m: dict) -> float:
     return m["contact"]["penalty"] * 3.0 * initial_shear_modulus(m) / m["thickness"]
 
 
+# Above this confinement number the membrane, which has no bending stiffness and no self-contact,
+# has folded through coarse samples (measured at 8.8 and 17; held at 3.5, 4.4 and 6.9:
+# docs/triaxial.md, "Membrane thickness").
+CONFINEMENT_NUMBER_LIMIT = 8.0
+
+
+def confinement_number(m: dict, pressure: float, d50: float) -> float:
+    """Pi = p d50 / (mu0 t0) [-]: the pressure on a surface void of the grains' size against the
+    membrane's in-plane stiffness per unit width (mu0 t0). It sets how far a membrane without
+    bending stiffness balloons into the voids between the grains at the wall: a membrane of
+    tension T spanning a void of width a sags by ~ p a^2 / (8 T), and T ~ mu0 t0 (lambda - 1)."""
+    return pressure * d50 / (initial_shear_modulus(m) * m["thickness"])
+
+
+def thickness_for_confinement(m: dict, pressure: float, d50: float, limit: float = CONFINEMENT_NUMBER_LIMIT) -> float:
+    """The reference thickness t0 [m] that gives the confinement number `limit`."""
+    return pressure * d50 / (initial_shear_modulus(m) * limit)
+
+
 def contact_skin(m: dict) -> float:
     """The skin d^ [m]: membrane.contact.skin, or t0/2."""
     return m["contact"]["skin"] if m["contact"]["skin"] > 0 else 0.5 * m["thickness"]

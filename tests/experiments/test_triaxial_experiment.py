@@ -118,6 +118,18 @@ def test_a_membrane_folded_through_the_sample_stops_the_run_with_an_error_and_no
     assert "membrane folded" in (folder / "error.txt").read_text()
 
 
+def test_the_membrane_confinement_number_is_reported_and_a_thin_membrane_is_warned_of(runs):
+    # Pi = p d50 / (mu0 t0), mu0 = 1/2 sum mu_p alpha_p of the default Ogden rubber = 422.5 kPa
+    (_, s) = runs["one"]
+    d50 = triaxial.sample_mod.load(SAMPLE).d50
+    assert s["membrane_confinement_number"] == pytest.approx(2e5 * d50 / (422.5e3 * 2e-3), rel=1e-12)
+    assert 4.0 < s["membrane_confinement_number"] < membrane_mod.CONFINEMENT_NUMBER_LIMIT
+    thin = 2e5 * d50 / (422.5e3 * membrane_mod.CONFINEMENT_NUMBER_LIMIT) * 0.9  # 10 % thinner than the limit's
+    with pytest.warns(UserWarning, match=r"confinement number p d50 / \(mu0 t0\) = 8\.9 > 8: .* membrane.thickness >= 1\.09e-03 m"):
+        test = triaxial.TriaxialTest(load(1, [f"membrane.thickness={thin!r}"]))
+    assert test.confinement == pytest.approx(membrane_mod.CONFINEMENT_NUMBER_LIMIT / 0.9, rel=1e-12)
+
+
 def test_killed_and_resumed_run_writes_the_same_history_bit_for_bit(runs):
     (f1, _), (fr, _) = runs["one"], runs["resumed"]
     assert "\n" in runs["killed_partial"]  # it had written rows of its own before it was killed
@@ -183,3 +195,12 @@ def test_resume_with_another_config_or_without_a_checkpoint_is_refused(runs, tmp
     assert cli.main(["triaxial", *sets, "--out", str(tmp_path / "empty"), "--resume", "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "nothing to resume" in err and err.count("\n") == 1
+
+
+def test_the_demo_triaxial_config_is_valid_and_confines_the_demo_sample():
+    # demos/triaxial_demo.toml on a sample with the demo sample's d50 (18.3 mm, docs/triaxial.md)
+    cfg = config.load(triaxial.SCHEMA, Path(__file__).resolve().parents[2] / "demos" / "triaxial_demo.toml",
+                      [f'triaxial.sample="{SAMPLE}"'], None)
+    assert (cfg["specimen"]["h"], cfg["membrane"]["thickness"], cfg["triaxial"]["pressure"]) == (0.008, 0.005, 8e5)
+    pi = membrane_mod.confinement_number(cfg["membrane"], cfg["triaxial"]["pressure"], 0.0183)
+    assert pi == pytest.approx(6.93, abs=0.01) and pi < membrane_mod.CONFINEMENT_NUMBER_LIMIT
