@@ -61,8 +61,9 @@
 // Search: the membrane primitives' boxes, inflated by (d^ + buffer)/2, are binned in a uniform
 //   grid (sorted cell keys; cell = the largest inflated membrane triangle); every particle
 //   primitive looks up the cells of its own inflated box. A couple is listed iff the two boxes
-//   overlap, i.e. the real boxes are closer than d^ + buffer on every axis: the list holds every
-//   couple within d^ until some node moved more than buffer/2, when it is rebuilt. Friction
+//   overlap, i.e. the real boxes are closer than d^ + buffer on every axis, and is kept iff its
+//   primitives are closer than d^ + buffer: the list holds every couple within d^ until some
+//   node moved more than buffer/2 (no distance shrinks by more than buffer), when it is rebuilt. Friction
 //   springs are carried over by key (node ids), released ones booked as friction dissipation.
 //   Linear in the primitives (plus a sort of the cell keys); serial (rare).
 //
@@ -584,7 +585,7 @@ class ParticleContact : public core::ForceTerm {
     const Eigen::Map<const Vec3> a(X + 3 * v[0]), b(X + 3 * v[1]), c(X + 3 * v[2]);
     return 0.5 * (b - a).cross(c - a).norm();
   }
-  Vec3 pos(const double* x, std::int32_t n) const { return Eigen::Map<const Vec3>(x + 3 * static_cast<std::size_t>(n)); }
+  static Vec3 pos(const double* x, std::int32_t n) { return Eigen::Map<const Vec3>(x + 3 * static_cast<std::size_t>(n)); }
 
   void check_triangles(const std::int32_t* t, std::ptrdiff_t n, const char* what) const {
     for (std::ptrdiff_t k = 0; k < n; ++k) {
@@ -873,33 +874,42 @@ class ParticleContact : public core::ForceTerm {
         now.push_back({CoupleKind::EdgeEdge, static_cast<std::int32_t>(e), f, A, kt * K * A, kParallelMollifier * le * lf});
       }
     }
-    // Slot nodes and keys of the new couples; friction carried over by key.
+    // Slot nodes of the new couples; only those closer than d^ + buffer are kept: until the
+    // next search no node moves more than buffer/2, so no distance shrinks by more than buffer
+    // and a couple left out now cannot touch before then (the boxes alone keep ~2-3x as many).
     std::vector<std::int32_t> nodes(4 * now.size());
+    fill_nodes(now, nodes);
+    {
+      const double reach = params_.skin + params_.buffer;
+      std::size_t kept = 0;
+      for (std::size_t q = 0; q < now.size(); ++q) {
+        Geometry g;
+        const bool ok = geometry(x, now[q], &nodes[4 * q], g);
+        if (ok && !(g.d < reach)) continue;  // a degenerate couple is kept: counted where it is close
+        now[kept] = now[q];
+        for (int k = 0; k < 4; ++k) nodes[4 * kept + k] = nodes[4 * q + k];
+        ++kept;
+      }
+      now.resize(kept);
+      nodes.resize(4 * kept);
+    }
+    // Keys of the kept couples; friction carried over by key.
     std::vector<Key> keys(now.size());
     for (std::size_t q = 0; q < now.size(); ++q) {
-      std::int32_t* v = &nodes[4 * q];
+      const std::int32_t* v = &nodes[4 * q];
       const Couple& c = now[q];
-      Key& kk = keys[q];
       switch (c.kind) {
         case CoupleKind::NodeOnMembrane:
-          v[0] = pnode_[static_cast<std::size_t>(c.i)];
-          for (int j = 0; j < 3; ++j) v[1 + j] = mtri_[3 * static_cast<std::size_t>(c.j) + j];
-          kk = {{0, v[0], c.j, 0, 0}};
+          keys[q] = {{0, v[0], c.j, 0, 0}};
           break;
         case CoupleKind::MembraneOnParticle: {
-          v[0] = mnode_[static_cast<std::size_t>(c.i)];
-          for (int j = 0; j < 3; ++j) v[1 + j] = ptri_[3 * static_cast<std::size_t>(c.j) + j];
-          std::int32_t s[3] = {v[1], v[2], v[3]};
-          std::sort(s, s + 3);
-          kk = {{1, v[0], s[0], s[1], s[2]}};
+          std::int32_t t[3] = {v[1], v[2], v[3]};
+          std::sort(t, t + 3);
+          keys[q] = {{1, v[0], t[0], t[1], t[2]}};
           break;
         }
         case CoupleKind::EdgeEdge:
-          v[0] = pedge_[2 * static_cast<std::size_t>(c.i)];
-          v[1] = pedge_[2 * static_cast<std::size_t>(c.i) + 1];
-          v[2] = medge_[2 * static_cast<std::size_t>(c.j)];
-          v[3] = medge_[2 * static_cast<std::size_t>(c.j) + 1];
-          kk = {{2, v[0], v[1], c.j, 0}};
+          keys[q] = {{2, v[0], v[1], c.j, 0}};
           break;
       }
     }
@@ -948,11 +958,34 @@ class ParticleContact : public core::ForceTerm {
     dirty_ = false;
   }
 
+  // The 4 slot nodes of each couple: side 1 first (1 node, or 2 for edge-edge), then side 2.
+  void fill_nodes(const std::vector<Couple>& cs, std::vector<std::int32_t>& nodes) const {
+    for (std::size_t q = 0; q < cs.size(); ++q) {
+      std::int32_t* v = &nodes[4 * q];
+      const Couple& c = cs[q];
+      switch (c.kind) {
+        case CoupleKind::NodeOnMembrane:
+          v[0] = pnode_[static_cast<std::size_t>(c.i)];
+          for (int j = 0; j < 3; ++j) v[1 + j] = mtri_[3 * static_cast<std::size_t>(c.j) + j];
+          break;
+        case CoupleKind::MembraneOnParticle:
+          v[0] = mnode_[static_cast<std::size_t>(c.i)];
+          for (int j = 0; j < 3; ++j) v[1 + j] = ptri_[3 * static_cast<std::size_t>(c.j) + j];
+          break;
+        case CoupleKind::EdgeEdge:
+          v[0] = pedge_[2 * static_cast<std::size_t>(c.i)];
+          v[1] = pedge_[2 * static_cast<std::size_t>(c.i) + 1];
+          v[2] = medge_[2 * static_cast<std::size_t>(c.j)];
+          v[3] = medge_[2 * static_cast<std::size_t>(c.j) + 1];
+          break;
+      }
+    }
+  }
+
   // --- Narrow phase -----------------------------------------------------------------------------
   // Closest points of couple q at positions x; false if a primitive is degenerate there.
-  bool geometry(const double* x, std::size_t q, Geometry& g) const {
-    const std::int32_t* v = &slot_node_[4 * q];
-    const Couple& c = couples_[q];
+  bool geometry(const double* x, std::size_t q, Geometry& g) const { return geometry(x, couples_[q], &slot_node_[4 * q], g); }
+  static bool geometry(const double* x, const Couple& c, const std::int32_t* v, Geometry& g) {
     const Vec3 y0 = pos(x, v[0]), y1 = pos(x, v[1]), y2 = pos(x, v[2]), y3 = pos(x, v[3]);
     if (c.kind == CoupleKind::EdgeEdge) {
       double s, t;
