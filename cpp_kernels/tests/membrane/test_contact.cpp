@@ -331,8 +331,16 @@ TEST(MembraneContact, SearchListsEveryCoupleWithinTheSkin) {
     d *= 0.49 * skin / 2.0 / std::max(1e-12, d.norm());  // buffer = skin
     for (int i = 0; i < 3; ++i) y[3 * k + i] += d[i];
   }
-  compute(c, y);
+  const std::vector<double> f_moved = compute(c, y);
   EXPECT_EQ(c.stats().searches, searches);
+  // the couples skipped as provably apart (their distance at the search less twice the nodes'
+  // largest move is still the skin) are none that touch: a contact searched afresh at y, which
+  // skips by its own distances, gives the same doubles
+  auto fresh = make(s, params(1e9, skin));
+  const std::vector<double> f_fresh = compute(fresh, y);
+  EXPECT_EQ(f_moved, f_fresh);
+  EXPECT_GT(fresh.stats().touching[0] + fresh.stats().touching[1] + fresh.stats().touching[2], 50u);
+  EXPECT_EQ(c.energy().stored, fresh.energy().stored);
   // brute force over all pairs of the moved state
   std::vector<std::array<std::int32_t, 3>> listed;
   for (std::size_t q = 0; q < c.couples().size(); ++q)

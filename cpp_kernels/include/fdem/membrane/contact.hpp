@@ -409,6 +409,7 @@ class ParticleContact : public core::ForceTerm {
     a.get(x_build_);
     a.get(watched_);
     a.get(couples_);
+    q_d0_.clear();  // unknown until the next search: every couple computed (the same result)
     a.get(keys_);
     contact::load_states(a, fric_);
     a.get(slot_node_);
@@ -545,6 +546,8 @@ class ParticleContact : public core::ForceTerm {
   std::vector<double> medge_area_max_;    // [membrane node of mnode_] largest area of its edges
   bool has_pending_ = false, built_ = false, dirty_ = true;
   std::vector<double> x_build_;           // [participating node][3] positions at the last search
+  std::vector<double> q_d0_;              // [couple] its distance at the search (-inf: unknown); not checkpointed
+  double moved_ = 0.0;                    // largest node displacement since the search [m]
   std::vector<std::int32_t> watched_;     // participating nodes (membrane, then particle)
   std::vector<Couple> couples_;
   std::vector<Key> keys_;
@@ -742,16 +745,18 @@ class ParticleContact : public core::ForceTerm {
     dirty_ = true;
   }
 
-  bool needs_rebuild(const double* x) const {
+  // True if some node moved more than buffer/2 since the last search; sets moved_ to the
+  // largest displacement since then (the narrow phase's bound on how far a distance shrank).
+  bool needs_rebuild(const double* x) {
     if (!built_) return true;
-    const double lim = 0.25 * params_.buffer * params_.buffer;
+    double m2 = 0.0;
     for (std::size_t k = 0; k < watched_.size(); ++k) {
       const double* p = x + 3 * static_cast<std::size_t>(watched_[k]);
       const double* q = &x_build_[3 * k];
-      const double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
-      if (d2 > lim) return true;
+      m2 = std::max(m2, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
     }
-    return false;
+    moved_ = std::sqrt(m2);
+    return m2 > 0.25 * params_.buffer * params_.buffer;
   }
 
   // --- Search ---------------------------------------------------------------------------------
@@ -882,16 +887,20 @@ class ParticleContact : public core::ForceTerm {
     {
       const double reach = params_.skin + params_.buffer;
       std::size_t kept = 0;
+      q_d0_.assign(now.size(), -std::numeric_limits<double>::infinity());
       for (std::size_t q = 0; q < now.size(); ++q) {
         Geometry g;
         const bool ok = geometry(x, now[q], &nodes[4 * q], g);
         if (ok && !(g.d < reach)) continue;  // a degenerate couple is kept: counted where it is close
+        if (ok) q_d0_[kept] = g.d;
         now[kept] = now[q];
         for (int k = 0; k < 4; ++k) nodes[4 * kept + k] = nodes[4 * q + k];
         ++kept;
       }
       now.resize(kept);
       nodes.resize(4 * kept);
+      q_d0_.resize(kept);
+      moved_ = 0.0;
     }
     // Keys of the kept couples; friction carried over by key.
     std::vector<Key> keys(now.size());
@@ -1123,8 +1132,19 @@ class ParticleContact : public core::ForceTerm {
 
   void narrow_phase(const double* x, const double* v, double dt) {
     const std::ptrdiff_t nq = static_cast<std::ptrdiff_t>(couples_.size());
+    // a couple whose distance at the search less twice the largest node displacement since is
+    // still at least the skin cannot touch: no geometry needed (the same result, no_contact)
+    const double reach = params_.skin * (1.0 + 1e-9) + 2.0 * moved_;  // the margin covers round-off
+    const bool bound = q_d0_.size() == couples_.size();  // not after a restore: all computed
 #pragma omp parallel for schedule(dynamic, 256) if (nq > 256)
-    for (std::ptrdiff_t q = 0; q < nq; ++q) couple(x, v, dt, static_cast<std::size_t>(q));
+    for (std::ptrdiff_t q = 0; q < nq; ++q) {
+      if (bound && q_d0_[static_cast<std::size_t>(q)] >= reach) {
+        no_contact(static_cast<std::size_t>(q));
+        q_bad_[static_cast<std::size_t>(q)] = 0;
+      } else {
+        couple(x, v, dt, static_cast<std::size_t>(q));
+      }
+    }
     // serial sums in couple order: the same doubles for any thread count
     double ep = 0.0, es = 0.0, ed = 0.0, dmin = std::numeric_limits<double>::infinity();
     std::size_t touch[3] = {0, 0, 0}, bad = 0, crossed = 0;
