@@ -133,19 +133,54 @@ TEST(ContactDriver, SearchEqualsBruteForceWithCieExclusion) {
       }
     return s;
   };
-  const auto ref = brute(cl.x, 0.5 * buffer);
+  auto tet_at = [&](const std::vector<double>& x, int i) {
+    Mat34 y;
+    for (int k = 0; k < 4; ++k)
+      for (int r = 0; r < 3; ++r) y(r, k) = x[3 * static_cast<std::size_t>(cl.cells[4 * i + k]) + r];
+    return y;
+  };
+  // listed: the boxes (inflated by buffer/2) overlap and the face-plane separation is at most the buffer
+  const auto boxes = brute(cl.x, 0.5 * buffer);
+  std::set<std::pair<int, int>> ref;
+  for (const auto& p : boxes) {
+    const Mat34 a = tet_at(cl.x, p.first), b = tet_at(cl.x, p.second);
+    double ext = 0.0;
+    for (int r = 0; r < 3; ++r) ext = std::max({ext, a.row(r).maxCoeff() - a.row(r).minCoeff(), b.row(r).maxCoeff() - b.row(r).minCoeff()});
+    if (tet_face_separation(a, b) - Driver::kSeparationMargin * ext <= buffer) ref.insert(p);
+  }
   std::set<std::pair<int, int>> got;
   for (const auto& p : d.pairs()) got.insert({p.i, p.j});
-  std::printf("[ measured ] driver search: %zu pairs, brute force %zu\n", got.size(), ref.size());
+  std::printf("[ measured ] driver search: %zu pairs listed, %zu with overlapping boxes\n", got.size(), boxes.size());
   EXPECT_GT(ref.size(), 100u);
+  EXPECT_LT(ref.size(), boxes.size());
   EXPECT_EQ(got, ref);
-  // Motions below buffer/2: no new search, all now-overlapping real boxes listed.
+  // Motions below buffer/2: no new search, every pair whose tets now intersect is listed.
   std::vector<double> x2 = cl.x;
   for (auto& c : x2) c += std::uniform_real_distribution<double>(-0.28 * buffer, 0.28 * buffer)(g);
   const std::size_t searches = d.stats.searches;
   d.update(x2.data(), v.data(), 1e-3, 0.0, removed.data(), n_dimers);
   EXPECT_EQ(d.stats.searches, searches);
-  for (const auto& p : brute(x2, 0.0)) EXPECT_TRUE(got.count(p)) << p.first << " " << p.second;
+  std::size_t touching = 0;
+  for (const auto& p : brute(x2, 0.0)) {
+    const TetPairResult r = tet_tet_contact(tet_at(x2, p.first), tet_at(x2, p.second), 1e6);
+    if (!r.in_contact) continue;
+    ++touching;
+    EXPECT_TRUE(got.count(p)) << p.first << " " << p.second;
+  }
+  EXPECT_GT(touching, 20u);
+  // the pairs skipped as provably apart (separation at the search more than twice the largest
+  // node move since) are none that touch: a driver searched afresh at x2 gives the same doubles
+  auto node_forces = [&](const Driver& dr) {
+    std::vector<double> f(cl.x.size(), 0.0);
+    const fdem::core::GatherView gv = dr.forces();
+    gv.table->add_forces(gv.force, f.data(), gv.scale);
+    return f;
+  };
+  Driver fresh = cl.driver(1e6, buffer);
+  fresh.update(x2.data(), v.data(), 1e-3, 0.0, removed.data(), n_dimers);
+  EXPECT_EQ(node_forces(d), node_forces(fresh));
+  EXPECT_EQ(d.stored_energy(), fresh.stored_energy());
+  EXPECT_GT(d.stored_energy(), 0.0);
 }
 
 // Six Kuhn tets around the main diagonal of a cube (a ring of 6 CIEs), broken layout: all pairs

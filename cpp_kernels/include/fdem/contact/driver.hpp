@@ -79,6 +79,8 @@ struct PlatenPair {
 
 class Driver : public core::ForceTerm {
  public:
+  /// Separation margin of the pair list, x the pair's extent [-]: far above the touch tolerances.
+  static constexpr double kSeparationMargin = 1e-6;
   Topology topo;
   Params params;
   std::vector<Platen> platens;
@@ -159,9 +161,13 @@ class Driver : public core::ForceTerm {
       du_platen_[k] = platens[k].has_prev ? Eigen::Vector3d(u_now_[k] - platens[k].u) : Eigen::Vector3d::Zero();
       search = search || (u_now_[k] - platens[k].u_build).norm() > 0.5 * params.buffer;
     }
-    search = search || bp_.needs_rebuild(x);
+    if (!search) {
+      moved_ = bp_.max_displacement(x);  // +inf before the first search
+      search = moved_ > 0.5 * params.buffer;
+    }
     if (search) {
       rebuild(x);
+      moved_ = 0.0;
       soft_pending_ = false;
       updates_since_build_ = 0;
     }
@@ -266,6 +272,7 @@ class Driver : public core::ForceTerm {
     a.get(soft_pending_);
     a.get(updates_since_build_);
     a.get(pairs_);
+    separation_.clear();  // unknown until the next search
     a.get(ppairs_);
     load_states(a, fric_);
     load_states(a, pfric_);
@@ -394,6 +401,9 @@ class Driver : public core::ForceTerm {
   // Force slots: tet-tet q -> slots 8q..8q+7 (a's nodes, then b's); platen pair r -> 8 n_pairs + 4r + k.
   std::vector<double> slot_force_;
   std::vector<double> box_, plane_;  // per-step element bounds (element_bounds), not state
+  std::vector<double> separation_;    // [pair] face-plane separation at the search less the margin (not state)
+  double moved_ = 0.0;                // largest node move since the search [m]
+  bool skip_ = false;
   core::NodeForceScatter scatter_;     // the contact forces of the last update, per node
   std::size_t exact_tests_ = 0;        // tet pairs that reached tet_tet_contact, cumulative (not state)
   std::shared_ptr<const cohesive::Elements> cie_;
@@ -462,6 +472,7 @@ class Driver : public core::ForceTerm {
     const ElementExclusion ex{&topo};
     pairs_ = bp_.build(x, static_cast<std::size_t>(topo.n_nodes), topo.elem_nodes.data(), 4, static_cast<std::size_t>(topo.n_elems),
                        topo.active.data(), topo.active.size(), ex);
+    keep_near_pairs(x);
     match_pairs(old_pairs_, pairs_, match_);
     fric_.assign(pairs_.size(), FrictionState{});
     used_.assign(old_pairs_.size(), 0);
@@ -524,6 +535,36 @@ class Driver : public core::ForceTerm {
     stats.platen_pairs = n_pp;
     stats.active = topo.active.size();
     dirty_ = false;
+  }
+
+  // Separation bounds. Until the next search no node moves more than buffer/2 (moved_ is the
+  // largest move since the last one), so no distance between two elements shrinks by more than
+  // twice that. A pair whose face-plane separation at the search is s0 (tet_face_separation) is
+  // apart as long as s0 > 2 moved_ + margin: listed only if s0 <= buffer + margin (the boxes
+  // alone list many more), and skipped in the sweep while the bound holds. Skipping is exact:
+  // such a pair is one the box and plane tests would reject (no_contact either way).
+  void keep_near_pairs(const double* x) {
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(pairs_.size());
+    std::vector<double> sep(static_cast<std::size_t>(n));
+#pragma omp parallel for schedule(static) if (n > 4096)
+    for (std::ptrdiff_t q = 0; q < n; ++q) {
+      const CandidatePair& p = pairs_[static_cast<std::size_t>(q)];
+      const Mat34 a = gather(x, p.i), b = gather(x, p.j);
+      double ext = 0.0;
+      for (int d = 0; d < 3; ++d)
+        ext = std::max({ext, a.row(d).maxCoeff() - a.row(d).minCoeff(), b.row(d).maxCoeff() - b.row(d).minCoeff()});
+      const double s0 = tet_face_separation(a, b) - kSeparationMargin * ext;
+      sep[static_cast<std::size_t>(q)] = std::isfinite(s0) ? s0 : -std::numeric_limits<double>::infinity();
+    }
+    std::size_t kept = 0;
+    separation_.clear();
+    for (std::ptrdiff_t q = 0; q < n; ++q) {
+      const double s0 = sep[static_cast<std::size_t>(q)];
+      if (s0 > params.buffer) continue;
+      pairs_[kept++] = pairs_[static_cast<std::size_t>(q)];
+      separation_.push_back(s0);
+    }
+    pairs_.resize(kept);
   }
 
   // Node of slot s: slots 8q..8q+7 are tet pair q's (element i's nodes, then j's), then 4 per
@@ -615,6 +656,7 @@ class Driver : public core::ForceTerm {
     const std::ptrdiff_t n_tt = static_cast<std::ptrdiff_t>(pairs_.size());
     const std::ptrdiff_t nq = n_tt + static_cast<std::ptrdiff_t>(ppairs_.size());
     std::size_t degenerate = 0, exact = 0;
+    skip_ = separation_.size() == pairs_.size();  // not after a restore: every pair tested (the same result)
     element_bounds(x);
 #pragma omp parallel for schedule(dynamic, 256) reduction(+ : degenerate, exact) if (nq > 64)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {
@@ -648,7 +690,7 @@ class Driver : public core::ForceTerm {
     const CandidatePair& p = pairs_[q];
     double* slots = &slot_force_[24 * q];
     FrictionState& fs = fric_[q];
-    if (boxes_apart(p.i, p.j)) {
+    if ((skip_ && separation_[q] > 2.0 * moved_) || boxes_apart(p.i, p.j)) {
       no_contact(q, fs, kt_pair(p), slots, 24);
       return 0;
     }

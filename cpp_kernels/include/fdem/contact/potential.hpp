@@ -26,6 +26,31 @@ namespace contact {
 
 using Mat34 = Eigen::Matrix<double, 3, 4>;
 
+/// The largest, over the 8 faces of the two tets, of the smallest signed distance of the other
+/// tet's nodes outside the face's plane: > 0 bounds their distance from below (a separating
+/// plane); <= 0 or NaN (a flat face) says nothing.
+inline double tet_face_separation(const Mat34& a, const Mat34& b) {
+  double best = -std::numeric_limits<double>::infinity();
+  for (int side = 0; side < 2; ++side) {
+    const Mat34& y = side == 0 ? a : b;
+    const Mat34& o = side == 0 ? b : a;
+    for (int f = 0; f < 4; ++f) {
+      const Eigen::Vector3d p0 = y.col((f + 1) % 4), u = y.col((f + 2) % 4) - p0, w = y.col((f + 3) % 4) - p0;
+      Eigen::Vector3d n = u.cross(w);
+      n /= n.norm();
+      if (!n.allFinite()) continue;  // a flat face has no plane
+      if (n.dot(y.col(f) - p0) > 0.0) n = -n;
+      double m = std::numeric_limits<double>::infinity();
+      for (int k = 0; k < 4; ++k) {
+        const double dk = n.dot(o.col(k) - p0);
+        m = dk < m ? dk : (dk == dk ? m : -std::numeric_limits<double>::infinity());  // a NaN node: no bound
+      }
+      if (m > best) best = m;
+    }
+  }
+  return best;
+}
+
 /// Which nodal distribution of the (common) contact force field tet_tet_contact returns.
 enum class NodalDistribution {
   EnergyConsistent,  ///< f = -dU/dx exactly (default; needed by the energy balance)
