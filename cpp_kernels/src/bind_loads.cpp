@@ -1,6 +1,5 @@
 // Bindings of fdem::loads (fdem._kernels.loads): thin wrappers, array checks only.
 #include <memory>
-#include <optional>
 
 #include "bindings.hpp"
 #include "fdem/loads/pressure.hpp"
@@ -10,15 +9,13 @@ namespace fdem::bindings {
 void bind_loads(py::module_ m) {
   m.doc() = "loads that follow the geometry and book their work (the confining pressure)";
   py::class_<loads::FollowerPressure, core::ForceTerm, std::shared_ptr<loads::FollowerPressure>>(m, "FollowerPressure")
-      .def(py::init([](carray<std::int32_t> tri, carray<double> X, std::optional<carray<std::int32_t>> receivers, double area_factor) {
+      .def(py::init([](carray<std::int32_t> tri, carray<double> X, double area_factor) {
              require(tri.ndim() == 2 && tri.shape(1) == 3, "triangles must be (n, 3) node ids");
              require(X.ndim() == 2 && X.shape(1) == 3, "X must be (n_nodes, 3)");
-             if (receivers) require(receivers->ndim() == 2 && receivers->shape(0) == tri.shape(0) && receivers->shape(1) == 3,
-                                    "receivers must be (n, 3) node ids, one per triangle vertex");
              auto p = std::make_shared<loads::FollowerPressure>();
-             p->setup(tri.data(), tri.shape(0), X.data(), X.shape(0), receivers ? receivers->data() : nullptr, area_factor);
+             p->setup(tri.data(), tri.shape(0), X.data(), X.shape(0), area_factor);
              return p;
-           }), py::arg("triangles"), py::arg("X"), py::arg("receivers") = py::none(), py::arg("area_factor") = 1.0,
+           }), py::arg("triangles"), py::arg("X"), py::arg("area_factor") = 1.0,
            "a follower pressure on the triangles (oriented: (x1-x0)x(x2-x0) points out of the loaded body)")
       .def("set_ramp", &loads::FollowerPressure::set_ramp, py::arg("t_start"), py::arg("p_from"), py::arg("p_to"), py::arg("ramp"),
            "p rises smoothly from p_from at t_start to p_to over ramp seconds, then stays [Pa, s]")

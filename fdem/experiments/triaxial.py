@@ -50,7 +50,7 @@ from fdem.physics.cohesive import COHESIVE
 from fdem.physics.contact import CONTACT
 from fdem.physics.membrane import MEMBRANE
 from fdem.physics.platens import PLATEN
-from fdem.physics.pressure import PressureLoad, shares_off
+from fdem.physics.pressure import PressureLoad
 from fdem.physics.term import Term
 from fdem.run import checkpoint as ckpt
 from fdem.run.driver import DAMPING, RUN, TIME, Run, set_threads
@@ -200,14 +200,13 @@ class TriaxialTest:
         contact = contact_mod.build_contact(model, particles, cfg["contact"], platens, cohesive, phi_f_deg=coh["phi_f_deg"])
         self.surface0 = membrane_mod.particle_surface_triangles(model, particles)
         mcontact = membrane_mod.build_membrane_contact(membrane, self.surface0, X, m)
-        # the clamped end rings hand their share of the pressure to the nearest free membrane node:
-        # the sample gets p on its whole lateral surface (docs/triaxial.md, "Membrane ends")
-        # and p acts on the membrane's inner face (the sample's surface), not its larger mid-surface: a
-        # membrane that wrinkles rather than carry hoop compression would pass p (R_mid / R_inner) on
-        rings = np.concatenate([membrane.bottom, membrane.top])
+        # p acts on the membrane's inner face (the sample's surface), not its larger mid-surface: a
+        # membrane that wrinkles rather than carry hoop compression would pass p (R_mid / R_inner) on.
+        # The clamped rings take their vertices' shares (a conservative load: docs/triaxial.md,
+        # "Membrane ends"); the thin end rows keep that small.
         apothem = self.radius * math.cos(math.pi / mesh.n_theta)
         pressure = PressureLoad(membrane.triangles, X, t["pressure"], ramp=t["pressure_ramp"], t_start=0.0, name="confining",
-                                receivers=shares_off(membrane.triangles, X, rings), area_factor=(apothem - skin) / apothem)
+                                area_factor=(apothem - skin) / apothem)
         self.columns = _Columns(self)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],

@@ -86,7 +86,11 @@ MEMBRANE = Section({
     "edge_length": Param(5e-3, "m", "target edge length of the structured membrane mesh", positive,
                          "triaxial-notes 3.3 (5 mm: about d_min/2 of the paper's 9-27 mm grains)"),
     "n_theta": Param(0, "-", "columns of the mesh around the axis (even); 0 = from edge_length", at_least(0)),
-    "n_z": Param(0, "-", "rows of the mesh along the axis; 0 = from edge_length", at_least(0)),
+    "n_z": Param(0, "-", "rows of the mesh along the axis (the two end rows included); 0 = from edge_length", at_least(0)),
+    "end_row_height": Param(1e-3, "m", "height of the first and last rows, at the clamped rings (the clamps take the "
+                            "pressure and half the radial motion of these rows only); 0 = rows of equal height", nonnegative,
+                            "ours: 0.6-1.2 % of the samples' height; thinner rows cut the contact's time step (docs/triaxial.md, "
+                            "\"Membrane ends\")"),
     "contact": MEMBRANE_CONTACT,
 }, doc="The membrane of the triaxial test, paper Sect. 4.2 (fdem.physics.membrane).", validate=_check_membrane)
 
@@ -181,23 +185,35 @@ class MembraneMesh:
 
 
 def cylinder_membrane(radius: float, height: float, z0: float = 0.0, edge_length: float = 5e-3,
-                      n_theta: int = 0, n_z: int = 0) -> MembraneMesh:
+                      n_theta: int = 0, n_z: int = 0, end_row: float = 0.0) -> MembraneMesh:
     """The membrane cylinder of radius R and height H from z0, structured in theta and z:
     n_theta (even) columns and n_z rows, from edge_length unless given (n_theta the even number
-    >= 2 pi R / edge_length, n_z >= H / edge_length)."""
+    >= 2 pi R / edge_length, n_z >= H / edge_length). With end_row > 0 the first and last rows
+    are end_row high and the n_z - 2 others share the rest (n_z >= 2 + (H - 2 end_row) /
+    edge_length from edge_length)."""
     for name, v in (("radius", radius), ("height", height), ("edge_length", edge_length)):
         if not (math.isfinite(v) and v > 0):
             raise ConfigError(f"membrane mesh: {name} must be positive and finite, got {v}")
     if not math.isfinite(z0):
         raise ConfigError(f"membrane mesh: z0 must be finite, got {z0}")
+    if not (math.isfinite(end_row) and 0.0 <= end_row < height / 4):
+        raise ConfigError(f"membrane mesh: the end row height must lie in [0, H/4) = [0, {height / 4:.4g}) m, got {end_row}")
     nt = n_theta or 2 * max(3, math.ceil(2 * math.pi * radius / edge_length / 2))
-    nz = n_z or max(1, math.ceil(height / edge_length))
+    if end_row > 0.0:
+        nz = n_z or 2 + max(1, math.ceil((height - 2 * end_row) / edge_length))
+        if nz < 3:
+            raise ConfigError(f"membrane mesh: end rows need n_z >= 3, got {nz}")
+    else:
+        nz = n_z or max(1, math.ceil(height / edge_length))
     if nt < 6 or nt % 2:
         raise ConfigError(f"membrane mesh: n_theta must be even and >= 6, got {nt}")
     if nz < 1:
         raise ConfigError(f"membrane mesh: n_z must be >= 1, got {nz}")
     th = 2 * np.pi * np.arange(nt) / nt
-    z = z0 + height * np.arange(nz + 1) / nz
+    if end_row > 0.0:
+        z = z0 + np.concatenate([[0.0], end_row + (height - 2 * end_row) * np.arange(nz - 1) / (nz - 2), [height]])
+    else:
+        z = z0 + height * np.arange(nz + 1) / nz
     X = np.stack([np.tile(radius * np.cos(th), nz + 1), np.tile(radius * np.sin(th), nz + 1), np.repeat(z, nt)], axis=1)
     i, j = np.meshgrid(np.arange(nt), np.arange(nz), indexing="xy")
     i, j = i.ravel(), j.ravel()
@@ -213,8 +229,8 @@ def cylinder_membrane(radius: float, height: float, z0: float = 0.0, edge_length
 
 
 def mesh_from_config(m: dict, radius: float, height: float, z0: float = 0.0) -> MembraneMesh:
-    """cylinder_membrane with the section's edge_length, n_theta, n_z."""
-    return cylinder_membrane(radius, height, z0, m["edge_length"], m["n_theta"], m["n_z"])
+    """cylinder_membrane with the section's edge_length, n_theta, n_z and end_row_height."""
+    return cylinder_membrane(radius, height, z0, m["edge_length"], m["n_theta"], m["n_z"], m["end_row_height"])
 
 
 def surface_triangles(cell_nodes: np.ndarray, X: np.ndarray, cells: np.ndarray, faces: np.ndarray) -> np.ndarray:

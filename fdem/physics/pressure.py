@@ -46,7 +46,6 @@ class PressureLoad(Term):
     ramp: float = 0.0
     t_start: float = 0.0
     name: str = "pressure"
-    receivers: np.ndarray | None = None  # (n, 3): the node taking each vertex's share (shares_off)
     # The load is p x area_factor on the triangles: p on a surface area_factor times theirs (the
     # membrane's inner face, which the sample touches, when the triangles are its mid-surface).
     area_factor: float = 1.0
@@ -54,10 +53,9 @@ class PressureLoad(Term):
     def __post_init__(self):
         if not np.isfinite(self.pressure):
             raise ConfigError(f"pressure: must be finite, got {self.pressure}")
-        rec = None if self.receivers is None else np.ascontiguousarray(self.receivers, dtype=np.int32)
         try:
             self.kernel = _kernels.loads.FollowerPressure(np.ascontiguousarray(self.triangles, dtype=np.int32),
-                                                          np.ascontiguousarray(self.X, dtype=float), rec, float(self.area_factor))
+                                                          np.ascontiguousarray(self.X, dtype=float), float(self.area_factor))
         except ValueError as e:
             raise ConfigError(str(e)) from None
         self.set(self.pressure, self.ramp, self.t_start, p_from=0.0)
@@ -80,22 +78,3 @@ class PressureLoad(Term):
 
     def describe(self) -> str:
         return f"pressure {self.pressure:.3e} Pa on {self.kernel.n_triangles} triangles"
-
-
-def shares_off(triangles: np.ndarray, X: np.ndarray, excluded) -> np.ndarray:
-    """Receivers for PressureLoad: each vertex of `triangles` takes its own share, except the
-    vertices in `excluded` (e.g. the membrane's clamped end rings), whose share goes to the
-    nearest (in X) vertex of the same triangle that is not excluded. The triangle's total load
-    is unchanged; it no longer ends in the clamps."""
-    tri = np.asarray(triangles, dtype=np.int64)
-    out = tri.copy()
-    ex = np.zeros(int(max(tri.max(), np.max(excluded, initial=-1))) + 1, dtype=bool)
-    ex[np.asarray(excluded, dtype=np.int64)] = True
-    for k, t in enumerate(tri):
-        free = [v for v in t if not ex[v]]
-        if not free:
-            raise ConfigError(f"pressure: triangle {k} has only excluded vertices: its load has no receiver")
-        for a, v in enumerate(t):
-            if ex[v]:
-                out[k, a] = min(free, key=lambda f: (float(np.sum((X[f] - X[v]) ** 2)), f))
-    return out

@@ -278,4 +278,5 @@ def test_the_default_penalty_does_not_cut_the_time_step_of_rock():
     print(f"[ measured ] defaults: K = {K:.3e} Pa/m (skin {mm.contact_skin(cfg) * 1e3:g} mm closes at {K * mm.contact_skin(cfg) / 1e6:.1f} MPa); "
           f"dt alone: rock {2 / math.sqrt(w_rock):.2e} s, membrane {2 / math.sqrt(w_mem):.2e} s, contact {2 / math.sqrt(w_con):.2e} s; "
           f"rock + membrane + contact {dt_all:.3e} s = {dt_all / (2 / math.sqrt(w_rock)):.4f} x the rock's")
-    assert dt_all > 0.98 * 2 / math.sqrt(w_rock)
+    # the thin end rows (1 mm, at the clamped rings) have light nodes: 2.4 % (1.2 % with rows of equal height)
+    assert dt_all > 0.97 * 2 / math.sqrt(w_rock)

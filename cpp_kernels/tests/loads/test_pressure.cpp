@@ -144,8 +144,8 @@ TEST(FollowerPressure, BadInputIsRefused) {
   const std::int32_t ok[3] = {0, 1, 2};
   f.setup(ok, 1, X, 3);
   EXPECT_THROW(f.set_ramp(0.0, 0.0, 1.0, -1.0), std::invalid_argument);
-  EXPECT_THROW(f.setup(ok, 1, X, 3, nullptr, 0.0), std::invalid_argument);
-  EXPECT_THROW(f.setup(ok, 1, X, 3, nullptr, std::nan("")), std::invalid_argument);
+  EXPECT_THROW(f.setup(ok, 1, X, 3, 0.0), std::invalid_argument);
+  EXPECT_THROW(f.setup(ok, 1, X, 3, std::nan("")), std::invalid_argument);
 }
 
 // The area factor k: the load of p on k times the triangles' area, every force k times the plain
@@ -155,47 +155,35 @@ TEST(FollowerPressure, AreaFactorScalesTheLoadNotThePressure) {
   const double p = 1e5, k = 0.95;
   fl::FollowerPressure plain = load(b, p);
   fl::FollowerPressure scaled;
-  scaled.setup(b.tri.data(), b.nt(), b.X.data(), b.n(), nullptr, k);
+  scaled.setup(b.tri.data(), b.nt(), b.X.data(), b.n(), k);
   scaled.set_ramp(0.0, p, p, 0.0);
   const std::vector<double> F0 = node_forces(plain, b.X), F1 = node_forces(scaled, b.X);
   for (std::size_t i = 0; i < F0.size(); ++i) EXPECT_NEAR(F1[i], k * F0[i], 1e-12 * p);
   EXPECT_EQ(scaled.current_pressure(), p);
 }
 
-// Receivers: a vertex share given to another node of its triangle keeps every triangle's load;
-// the nodes that gave theirs away get nothing, the others what they had plus what they took.
-TEST(FollowerPressure, ReceiversMoveVertexSharesAndKeepTheTriangleLoads) {
-  const Box b(0.3, 0.2, 0.5);
-  const double p = 1e5;
-  fl::FollowerPressure plain = load(b, p);
-  const std::vector<double> F0 = node_forces(plain, b.X);
-  std::vector<std::int32_t> rec = b.tri;
-  for (std::size_t s = 0; s < rec.size(); ++s)  // node 0's shares go to the next vertex of the triangle
-    if (rec[s] == 0) rec[s] = b.tri[3 * (s / 3) + (s % 3 + 1) % 3];
-  fl::FollowerPressure moved;
-  moved.setup(b.tri.data(), b.nt(), b.X.data(), b.n(), rec.data());
-  moved.set_ramp(0.0, p, p, 0.0);
-  const std::vector<double> F1 = node_forces(moved, b.X);
-  for (int d = 0; d < 3; ++d) EXPECT_EQ(F1[d], 0.0);
-  std::vector<double> expect(F0.size(), 0.0);
-  for (std::ptrdiff_t k = 0; k < b.nt(); ++k) {  // each triangle's -(p/3) A n per vertex, to its receivers
-    const double* a = &b.X[3 * b.tri[3 * k]];
-    const double* c1 = &b.X[3 * b.tri[3 * k + 1]];
-    const double* c2 = &b.X[3 * b.tri[3 * k + 2]];
-    const Eigen::Vector3d e1(c1[0] - a[0], c1[1] - a[1], c1[2] - a[2]), e2(c2[0] - a[0], c2[1] - a[1], c2[2] - a[2]);
-    const Eigen::Vector3d f = -p / 6.0 * e1.cross(e2);
-    for (int v = 0; v < 3; ++v)
-      for (int d = 0; d < 3; ++d) expect[3 * rec[3 * k + v] + d] += f[d];
+
+// An open surface whose rim is held (the triaxial membrane between its clamped rings): the box
+// without its top face, the 4 rim nodes fixed. Each free vertex's fan of triangles is whole, so
+// its load is -p dV/dx and the load is conservative: moving the free nodes around a closed loop
+// does no net work (a share handed from a held vertex to a free one would break this).
+TEST(FollowerPressure, OnAnOpenSurfaceWithAHeldRimTheWorkAroundAClosedLoopIsZero) {
+  Box b(0.3, 0.2, 0.5);
+  b.tri.erase(b.tri.begin() + 6, b.tri.begin() + 12);  // the face {4, 5, 7, 6} (z = c): its nodes are the rim
+  const double p = 1e6, a = 0.02;
+  fl::FollowerPressure f = load(b, p);
+  const int steps = 4000;
+  std::vector<double> x = b.X;
+  double w_max = 0.0;
+  for (int k = 0; k <= steps; ++k) {
+    const double s = 2.0 * M_PI * k / steps;
+    for (int n = 0; n < 4; ++n)  // the free nodes (z = 0), each on its own loop
+      for (int i = 0; i < 3; ++i)
+        x[3 * n + i] = b.X[3 * n + i] + a * (std::sin(s + n) * std::cos(n + 2.0 * i) + (std::cos(s) - 1.0) * std::sin(1.0 + n * i));
+    node_forces(f, x, 1.0);
+    w_max = std::max(w_max, std::abs(f.work()));
   }
-  double sum0[3] = {0, 0, 0}, sum1[3] = {0, 0, 0};
-  for (std::size_t i = 0; i < F1.size(); ++i) {
-    EXPECT_NEAR(F1[i], expect[i], 1e-9 * p);
-    sum0[i % 3] += F0[i];
-    sum1[i % 3] += F1[i];
-  }
-  for (int d = 0; d < 3; ++d) EXPECT_NEAR(sum1[d], sum0[d], 1e-9 * p);  // zero: a closed surface
-  std::vector<std::int32_t> bad = rec;
-  bad[0] = static_cast<std::int32_t>(b.n());
-  fl::FollowerPressure f;
-  EXPECT_THROW(f.setup(b.tri.data(), b.nt(), b.X.data(), b.n(), bad.data()), std::invalid_argument);
+  std::printf("[ measured ] held rim, closed loop: W = %.2e J, largest |W| on the way %.2e J\n", f.work(), w_max);
+  EXPECT_GT(w_max, 1e2);
+  EXPECT_LT(std::abs(f.work()), 1e-6 * w_max);
 }

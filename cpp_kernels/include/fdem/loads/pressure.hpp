@@ -7,10 +7,10 @@
 // W += 1/2 (f_prev + f) . (x - x_prev) over the loaded nodes (zero for rigid motions of a closed
 // surface). p(t) rises from p_from at t_start to p_to at t_start + ramp as
 // (p_to - p_from)(1 - cos(pi s))/2, s = (t - t_start)/ramp, and is held after.
-// A vertex's share may be given to another node (`receiver`, per triangle vertex): the clamped
-// end rings of the triaxial membrane hand theirs to the nearest free vertex, so that the sample
-// gets the pressure of the whole lateral surface and not the clamps (without it a membrane of
-// n_z rows loses 1/n_z of the load: docs/triaxial.md).
+// On an open surface whose boundary is held (the triaxial membrane's clamped rings) the loads
+// on the free vertices are -p dV/dx too, so the load is conservative; a share handed from a held
+// vertex to a free one would not be, and pumped energy into the membrane (docs/triaxial.md,
+// "Membrane ends").
 // The load may act on an area `area_factor` times the triangles' (the membrane's inner face when
 // the triangles are its mid-surface): each vertex gets -(p/3) k A n, k the factor.
 // Units: p [Pa], x [m], forces [N], work [J]. Errors: set-up and set_ramp throw
@@ -39,10 +39,8 @@ class FollowerPressure : public core::ForceTerm {
   core::SlotGather gather;             // node -> its triangle slots
 
   // The surface tri [n_tri][3] on a layout of n_nodes nodes with reference positions X
-  // [n_nodes][3] (for the stiffness bound); receiver [n_tri][3] (or nullptr: tri itself) the node
-  // that takes each vertex's share of its triangle's load.
-  void setup(const std::int32_t* tri_, std::ptrdiff_t n_tri_, const double* X, std::ptrdiff_t n_nodes_,
-             const std::int32_t* receiver = nullptr, double area_factor = 1.0) {
+  // [n_nodes][3] (for the stiffness bound).
+  void setup(const std::int32_t* tri_, std::ptrdiff_t n_tri_, const double* X, std::ptrdiff_t n_nodes_, double area_factor = 1.0) {
     if (n_tri_ < 1) throw std::invalid_argument("pressure: the surface has no triangles");
     if (!(area_factor > 0.0) || !std::isfinite(area_factor))
       throw std::invalid_argument("pressure: the area factor must be a finite number > 0, got " + std::to_string(area_factor));
@@ -59,22 +57,11 @@ class FollowerPressure : public core::ForceTerm {
       }
       if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) throw std::invalid_argument("pressure: triangle " + std::to_string(k) + " repeats a node");
     }
-    receiver_.assign(tri.begin(), tri.end());
-    if (receiver) {
-      std::fill(on.begin(), on.end(), 0);
-      for (std::ptrdiff_t s = 0; s < 3 * n_tri; ++s) {
-        if (receiver[s] < 0 || receiver[s] >= n_nodes)
-          throw std::invalid_argument("pressure: the receiver of triangle " + std::to_string(s / 3) + " vertex " + std::to_string(s % 3) + " is node " +
-                                      std::to_string(receiver[s]) + " outside [0, " + std::to_string(n_nodes) + ")");
-        receiver_[static_cast<std::size_t>(s)] = receiver[s];
-        on[static_cast<std::size_t>(receiver[s])] = 1;
-      }
-    }
     loaded.clear();  // the nodes that receive a load
     for (std::ptrdiff_t n = 0; n < n_nodes; ++n)
       if (on[static_cast<std::size_t>(n)]) loaded.push_back(static_cast<std::int32_t>(n));
     slot_force.assign(static_cast<std::size_t>(9 * n_tri), 0.0);
-    gather.build(n_nodes, static_cast<std::size_t>(3 * n_tri), [&](std::size_t s) { return receiver_[s]; }, [](std::size_t s) { return 3 * s; },
+    gather.build(n_nodes, static_cast<std::size_t>(3 * n_tri), [&](std::size_t s) { return tri[s]; }, [](std::size_t s) { return 3 * s; },
                  [](std::size_t) { return true; });
     ref_perimeter_.assign(static_cast<std::size_t>(n_tri), 0.0);
     for (std::ptrdiff_t t = 0; t < n_tri; ++t)
@@ -190,7 +177,6 @@ class FollowerPressure : public core::ForceTerm {
   double work() const { return work_; }
 
  private:
-  std::vector<std::int32_t> receiver_;  // [tri][3] the node of each vertex share
   double area_factor_ = 1.0;            // the loaded area / the triangles' area
   double t_start_ = 0.0, p_from_ = 0.0, p_to_ = 0.0, ramp_ = 0.0, p_now_ = 0.0;
   std::vector<double> f_prev_, x_prev_;  // [loaded node][3] at the last compute
