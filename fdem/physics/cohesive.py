@@ -72,6 +72,10 @@ COHESIVE = Section({
     "beta": Param(1.0, "-", "power-law exponent of Eq. (9) (1 = linear criterion)", positive,
                   'paper: "between 1 and 2"'),
     "eta": Param(2.0, "-", "Benzeggagh-Kenane exponent (mixed_mode = benzeggagh-kenane only)", positive, "assumption"),
+    "numbering": Param("facet", doc='order of the CIEs: "facet" (dolfinx\'s facets, every documented run) or "cell" '
+                       '(sorted by their cells: 1.6x faster per CIE at 100k P1 tets; each facet keeps its strength, '
+                       'the sums run in another order)', check=one_of("facet", "cell"),
+                       source="ours: docs/performance.md, \"Cohesive interface elements\""),
 }, doc="Cohesive interface elements of breakable particles, paper Sect. 2.3 (fdem.physics.cohesive).",
    validate=_check_cohesive)
 
@@ -216,7 +220,7 @@ class CohesiveModel(Term):
 
 
 def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, material: dict,
-                   params: dict, seed: int, l_e: float) -> CohesiveModel:
+                   params: dict, seed: int, l_e: float, draw_index=None) -> CohesiveModel:
     """CIEs on the facets ``cie_nodes`` (n, 2, 3|6) of a node layout with reference positions X.
 
     ``params`` is the config section ``cohesive`` (COHESIVE); ``l_e`` the element
@@ -224,12 +228,16 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
     (mean ``ft_mean``, coefficient of variation ``ft_cov``, seeded with ``seed``); c from the
     paper's relation c = (f_c/f_t) f_t (1 - sin phi_i) / (2 cos phi_i) per CIE (so it scales
     with f_t) unless ``c`` > 0 sets one value for all; G_IC, G_IIC the same for all CIEs.
+    ``draw_index`` (n,): CIE i takes the draw_index[i]-th strength drawn (the CIEs renumbered
+    after the draw keep their facets' strengths); default: the CIEs' own order.
     """
     if params["l_e"] > 0:
         l_e = params["l_e"]
     kn, ks = penalty_stiffness(material["E"], material["nu"], params["alpha"], l_e)
     n = int(cie_nodes.shape[0])
     ft = sample_strengths(params["ft_mean"], params["ft_cov"], n, seed)
+    if draw_index is not None:
+        ft = np.ascontiguousarray(ft[np.asarray(draw_index, dtype=np.int64)])
     phi_i = math.radians(params["phi_i_deg"])
     if params["c"] > 0:
         c = np.full(n, float(params["c"]))

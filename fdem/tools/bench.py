@@ -46,7 +46,8 @@ def _initial_velocity(n_nodes: int, seed: int = 1) -> np.ndarray:
 
 
 def run_bench(sizes=(10_000, 100_000), orders=(1, 2), threads=(1, 2), steps: int = 0,
-              dolfinx: bool = True, log=print, cohesive: bool = True, contact: bool = True) -> list[dict]:
+              dolfinx: bool = True, log=print, cohesive: bool = True, contact: bool = True,
+              cie_orders=("facet", "cell")) -> list[dict]:
     results = []
     for size in sizes:
         particles = _box_particles(size)
@@ -95,7 +96,8 @@ def run_bench(sizes=(10_000, 100_000), orders=(1, 2), threads=(1, 2), steps: int
                         f"dolfinx/UFL {ufl_rate:.3e}, ratio {r['ratio']:.1f}, "
                         f"speed-up {r['speedup_vs_1_thread']:.2f}, identical across threads: {identical}")
             if cohesive:
-                results += bench_cohesive(particles, order, threads=threads, steps=steps, log=log)
+                for co in cie_orders:
+                    results += bench_cohesive(particles, order, threads=threads, steps=steps, log=log, cie_order=co)
     if contact:
         results += bench_contact(threads=threads, steps=steps, log=log)
     _kernels.set_num_threads(max(threads))
@@ -109,17 +111,18 @@ def _smooth_velocity(X: np.ndarray, side: float = 0.1, amplitude: float = 1e-3) 
     return amplitude * np.stack([np.sin(k * X[:, 1]), np.sin(k * X[:, 2] + 1.0), np.sin(k * X[:, 0] + 2.0)], axis=1)
 
 
-def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: int = 0, log=print) -> list[dict]:
+def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: int = 0, log=print,
+                   cie_order: str = "facet") -> list[dict]:
     """Cost of the cohesive interface elements on the broken box: a CIE on every interior facet
     (fdem.physics.cohesive.COHESIVE defaults, lognormal f_t). Times the explicit loop with and without the
     CIEs at the same time step; the difference is the cohesive update (kernel + gather in the
     fused sweep). Keys: fdem_cie_steps_per_s (CIE-steps per second of that difference) and
     cie_cost_per_tet_cost (time per CIE over the bulk time per tet); also checks that 1 and 2
-    threads give bitwise identical states."""
+    threads give bitwise identical states. cie_order: the CIE numbering (build_breakable_model)."""
     from fdem.physics.cohesive import COHESIVE
 
     params = {**COHESIVE.defaults(), "enabled": True}
-    bulk, coh = model_mod.build_breakable_model(particles, order, MATERIAL, params, seed=1)
+    bulk, coh = model_mod.build_breakable_model(particles, order, MATERIAL, params, seed=1, cie_order=cie_order)
     dt = 0.5 * bulk.stable_time_step(coh)
     v0 = _smooth_velocity(bulk.layout.X)
 
@@ -145,7 +148,7 @@ def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: i
         check = solver_for(True)
         check.advance(20)
         states[nt] = (np.array(check.x), np.array(check.terms[0].psi))
-        out.append({"case": "cohesive", "order": order, "cells": bulk.n_cells, "cies": coh.n_cie, "threads": nt,
+        out.append({"case": "cohesive", "cie_order": cie_order, "order": order, "cells": bulk.n_cells, "cies": coh.n_cie, "threads": nt,
                     "fdem_cie_steps_per_s": coh.n_cie / t_cie,
                     "cie_cost_per_tet_cost": (t_cie / coh.n_cie) / (t_bulk / bulk.n_cells),
                     "fdem_tet_steps_per_s_with_cies": bulk.n_cells / t_full})
@@ -154,7 +157,7 @@ def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: i
     for r in out:
         r["bitwise_identical_threads"] = identical
         if log:
-            log(f"P{order} {r['cells']:7d} tets + {r['cies']:7d} CIEs, {r['threads']} thread(s): "
+            log(f"P{order} {r['cells']:7d} tets + {r['cies']:7d} CIEs ({cie_order} order), {r['threads']} thread(s): "
                 f"{r['fdem_cie_steps_per_s']:.3e} CIE-steps/s, CIE cost / tet cost {r['cie_cost_per_tet_cost']:.2f}, "
                 f"{r['fdem_tet_steps_per_s_with_cies']:.3e} tet-steps/s with CIEs, identical across threads: {identical}")
     return out
@@ -469,6 +472,8 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("--no-dolfinx", action="store_true", help="skip the dolfinx reference loop")
     p.add_argument("--no-cohesive", action="store_true", help="skip the cohesive-element benchmark")
     p.add_argument("--no-contact", action="store_true", help="skip the contact benchmark")
+    p.add_argument("--cie-orders", nargs="+", default=["facet", "cell"], choices=["facet", "cell"],
+                   help="CIE numberings of the cohesive benchmark (build_breakable_model's cie_order)")
     p.add_argument("--no-packed-sample", action="store_true", help="skip the packed-sample benchmark")
     p.add_argument("--no-time-step", action="store_true", help="skip the stable-step comparison (bounds against assembled)")
     p.add_argument("--no-crushing", action="store_true", help="skip the crushing-run case (cost split of `fdem crush`'s model)")
@@ -481,7 +486,7 @@ def _command(args) -> int:
 
     results = run_bench(sizes=args.sizes, orders=args.orders, threads=args.threads, steps=args.steps,
                         dolfinx=not args.no_dolfinx, log=None if args.json else print,
-                        cohesive=not args.no_cohesive, contact=not args.no_contact)
+                        cohesive=not args.no_cohesive, contact=not args.no_contact, cie_orders=args.cie_orders)
     if not args.no_packed_sample:
         results += bench_packed_sample(args.sample, threads=args.threads, steps=args.steps, log=None if args.json else print)
     if not args.no_crushing:

@@ -177,6 +177,31 @@ def test_breakable_run_is_bitwise_identical_on_1_and_2_threads(sphere_p2):
     assert en1 == en2
 
 
+def test_cell_numbering_keeps_each_facets_strength_and_the_physics_up_to_the_order_of_the_sums(sphere_p2):
+    # cohesive.numbering = "cell" sorts the CIEs by their cells (a faster gather): the CIE on a
+    # facet has the same strength in both numberings, and a short violent stretch (CIEs soften and break)
+    # gives the same displacements to round-off (the per-node sums only run in another order)
+    out = {}
+    for order in ("facet", "cell"):
+        bm, cm = model.build_breakable_model(sphere_p2, 2, MAT, {**COH, "alpha": 20.0, "numbering": order}, seed=2)
+        solver = model.make_solver(bm, 0.8 * bm.stable_time_step(cm), cm)
+        v0 = np.zeros_like(bm.layout.X)
+        v0[:, 2] = 8.0 * bm.layout.X[:, 2] / 0.03
+        solver.set_velocity(v0)
+        solver.initialise()
+        solver.advance(200)
+        key = [tuple(c) for c in cm.cells]
+        out[order] = (key, dict(zip(key, cm.ft)), np.array(solver.x) - bm.layout.X, float(np.max(cm.elements.damage)))
+    (key_f, ft_f, u_f, d_f), (key_c, ft_c, u_c, d_c) = out["facet"], out["cell"]
+    assert key_c != key_f and sorted(key_c) == sorted(key_f) and key_c == sorted(key_c)
+    assert all(ft_c[k] == ft_f[k] for k in key_f)
+    err = np.abs(u_c - u_f).max() / np.abs(u_f).max()
+    print(f"[ measured ] facet vs cell numbering after 200 steps: max |u_cell - u_facet| / max |u| = {err:.1e}, "
+          f"largest damage {d_f:.3f} / {d_c:.3f}")
+    assert d_f > 0.0 and abs(d_c - d_f) < 1e-9
+    assert err < 1e-10
+
+
 FAST = ["--set", "mesh.h=0.03", "--set", "mesh.order=1", "--set", "time.duration=1e-5", "--no-progress"]
 
 
