@@ -46,6 +46,19 @@ def test_the_cylinder_mesh_is_outward_even_and_its_rings_are_the_ends():
     assert len(diag) == m.n_theta * m.n_z
 
 
+def test_thin_end_rows_at_the_rings_and_even_rows_between():
+    # membrane.end_row_height: the rows at the clamped rings are 1 mm high, the others share the rest
+    m = mm.cylinder_membrane(0.15, 0.3, z0=0.01, edge_length=0.01, end_row=1e-3)
+    assert m.n_z == 2 + math.ceil((0.3 - 2e-3) / 0.01)
+    z = m.X[:: m.n_theta, 2] - 0.01  # one node per row level
+    assert z[0] == 0.0 and z[1] == pytest.approx(1e-3, abs=1e-15) and z[-2] == pytest.approx(0.3 - 1e-3, abs=1e-15)
+    assert z[-1] == pytest.approx(0.3, abs=1e-15)
+    assert np.allclose(np.diff(z[1:-1]), (0.3 - 2e-3) / (m.n_z - 2), rtol=1e-12)
+    assert np.allclose(m.X[m.top, 2], 0.31) and len(m.triangles) == 2 * m.n_theta * m.n_z
+    with pytest.raises(ConfigError, match="end row height must lie in"):
+        mm.cylinder_membrane(0.15, 0.3, end_row=0.08)
+
+
 def test_defaults_and_one_clear_error_per_bad_value():
     cfg = mm.membrane_config()
     assert cfg["law"] == "ogden" and cfg["ogden_mu"] == [0.63e6, 0.0012e6, -0.01e6] and cfg["ogden_alpha"] == [1.3, 5.0, -2.0]
