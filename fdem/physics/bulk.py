@@ -202,7 +202,7 @@ def merge_node_pairs(layout: dolfinx_backend.NodeLayout, pairs: np.ndarray):
 
 
 def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, cohesive_params: dict,
-                          seed: int = 0, bulk_viscosity: float = 0.0, keep=None, extra_nodes=None, cie_order: str | None = None):
+                          seed: int = 0, bulk_viscosity: float = 0.0, keep=None, extra_nodes=None):
     """Bulk elements and CIEs: a CIE on every interior facet of every breakable particle
     (``cohesive_params['breakable']``, see fdem.physics.cohesive.breakable_particles); the facets of
     unbreakable particles are merged back (continuous space inside those particles). ``keep``
@@ -213,8 +213,7 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     breakable particles' tets (fdem.physics.cohesive.mean_element_size) unless cohesive.l_e > 0.
     ``extra_nodes`` = (X (k, 3), mass (k,)): nodes of no bulk cell appended after the particles'
     (the membrane of the triaxial test), in the layout of the bulk and of the CIEs alike.
-    ``cie_order`` (default: cohesive.numbering): the CIEs in dolfinx's facet order ("facet") or
-    sorted by their cells ("cell": the solver's gather then reads nearby force slots, 1.6x faster
+    ``cohesive.numbering``: the CIEs in dolfinx's facet order ("facet") or sorted by their cells ("cell": the solver's gather then reads nearby force slots, 1.6x faster
     per CIE at 100k P1 tets: docs/performance.md, "Cohesive interface elements"). Either way each
     facet gets the strength it is drawn in facet order: the two differ in the order of the sums.
     """
@@ -245,11 +244,10 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     l_e = cohesive_mod.mean_element_size(layout.X, layout.cell_nodes, cells_b if len(cells_b) else None)
     idx = np.flatnonzero(on)
     perm = np.arange(len(idx))
-    cie_order = cohesive_params.get("numbering", "facet") if cie_order is None else cie_order
-    if cie_order == "cell":
+    if cohesive_params["numbering"] == "cell":
         perm = np.lexsort((tables.cie_cells[idx, 1], tables.cie_cells[idx, 0]))
-    elif cie_order != "facet":
-        raise ValueError(f"cie_order must be 'facet' or 'cell', got {cie_order!r}")
+    elif cohesive_params["numbering"] != "facet":
+        raise ConfigError(f"cohesive.numbering must be 'facet' or 'cell', got {cohesive_params['numbering']!r}")
     idx = idx[perm]
     cie = cohesive_mod.build_cohesive(layout.X, new[tables.cie_nodes[idx]], tables.cie_cells[idx], material,
                                       cohesive_params, seed, l_e, draw_index=perm)

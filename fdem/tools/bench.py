@@ -118,11 +118,11 @@ def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: i
     CIEs at the same time step; the difference is the cohesive update (kernel + gather in the
     fused sweep). Keys: fdem_cie_steps_per_s (CIE-steps per second of that difference) and
     cie_cost_per_tet_cost (time per CIE over the bulk time per tet); also checks that 1 and 2
-    threads give bitwise identical states. cie_order: the CIE numbering (build_breakable_model)."""
+    threads give bitwise identical states. cie_order: the CIE numbering (cohesive.numbering)."""
     from fdem.physics.cohesive import COHESIVE
 
-    params = {**COHESIVE.defaults(), "enabled": True}
-    bulk, coh = model_mod.build_breakable_model(particles, order, MATERIAL, params, seed=1, cie_order=cie_order)
+    params = {**COHESIVE.defaults(), "enabled": True, "numbering": cie_order}
+    bulk, coh = model_mod.build_breakable_model(particles, order, MATERIAL, params, seed=1)
     dt = 0.5 * bulk.stable_time_step(coh)
     v0 = _smooth_velocity(bulk.layout.X)
 
@@ -312,6 +312,13 @@ def _step_split(run, drv, st0: dict, ts0: dict, t_step: float, n_steps: int) -> 
                  "narrow_phase_s": (st1["t_narrow"] - st0["t_narrow"]) / n_steps}
 
 
+def _split_text(r: dict, middle: str = "") -> str:
+    """The per-step split of a _step_split row as one log phrase (us per step)."""
+    return (f"{r['steps_per_s']:.0f} steps/s; per step {1e6 * r['time_per_step_s']:.0f} us = bulk+update "
+            f"{1e6 * r['bulk_and_update_s']:.0f}, {middle}contact {1e6 * r['contact_s']:.0f} (broad "
+            f"{1e6 * r['broad_phase_s']:.0f}, narrow {1e6 * r['narrow_phase_s']:.0f})")
+
+
 def _mark_thread_identity(out: list[dict], states: dict) -> bool:
     """Sets bitwise_identical_threads on every row: the final positions of all thread counts equal."""
     first = next(iter(states.values()))
@@ -384,10 +391,8 @@ def bench_packed_sample(sample_dir=None, threads=(1, 2), steps: int = 0, log=pri
     identical = _mark_thread_identity(out, states)
     for r in out:
         if log:
-            log(f"packed sample: {r['particles']} particles, {r['cells']} P1 tets, {r['threads']} thread(s): "
-                f"{r['steps_per_s']:.0f} steps/s (dt {r['dt_s']:.2e} s, added mass {100 * r['added_mass_fraction']:.2f} %); "
-                f"per step {1e6 * r['time_per_step_s']:.0f} us = bulk+update {1e6 * r['bulk_and_update_s']:.0f}, contact "
-                f"{1e6 * r['contact_s']:.0f} (broad {1e6 * r['broad_phase_s']:.0f}, narrow {1e6 * r['narrow_phase_s']:.0f}), "
+            log(f"packed sample: {r['particles']} particles, {r['cells']} P1 tets, {r['threads']} thread(s), dt "
+                f"{r['dt_s']:.2e} s, added mass {100 * r['added_mass_fraction']:.2f} %: {_split_text(r)}, "
                 f"wall {1e6 * r['wall_s']:.0f}; {r['candidate_pairs_mean']:.0f} candidate pairs, {r['exact_tests_mean']:.0f} "
                 f"past the box and plane tests, {r['touching_mean']:.0f} touching, {r['fdem_contact_pair_steps_per_s']:.3e} pair-steps/s; contact / bulk {r['contact_vs_bulk']:.2f}; "
                 f"identical across threads: {identical}")
@@ -420,11 +425,9 @@ def bench_crushing(threads=(1, 2), steps: int = 0, log=print) -> list[dict]:
     identical = _mark_thread_identity(out, states)
     for r in out:
         if log:
+            cies = f"CIEs {1e6 * r['cohesive_s']:.0f}, "
             log(f"crushing (default run, first {r['steps']} steps): {r['cells']} P2 tets + {r['cies']} CIEs, {r['threads']} thread(s): "
-                f"{r['steps_per_s']:.0f} steps/s; per step {1e6 * r['time_per_step_s']:.0f} us = bulk+update "
-                f"{1e6 * r['bulk_and_update_s']:.0f}, CIEs {1e6 * r['cohesive_s']:.0f}, contact {1e6 * r['contact_s']:.0f} "
-                f"(broad {1e6 * r['broad_phase_s']:.0f}, narrow {1e6 * r['narrow_phase_s']:.0f}), other terms "
-                f"{1e6 * r['other_terms_s']:.0f}; identical across threads: {identical}")
+                f"{_split_text(r, cies)}, other terms {1e6 * r['other_terms_s']:.0f}; identical across threads: {identical}")
     return out
 
 

@@ -87,8 +87,8 @@
 //   leaves out the geometric terms K (d^ - d) d^2(d)/dx^2 (<= (d^ - d)/d of K). For a membrane
 //   node m_n = rho t0 A_n: omega^2 ~ 2 K S/(rho t0 A_m), independent of the mesh size.
 // Units SI. Threads: the narrow phase is an OpenMP loop over couples writing their own slots;
-//   node sums go through core::SlotGather in slot order and energies are summed serially in
-//   couple order: bitwise the same for any thread count. Errors: std::invalid_argument at set-up
+//   the couples in contact add their slots to their nodes in slot order (core::NodeForceScatter)
+//   and energies are summed serially in couple order: bitwise the same for any thread count. Errors: std::invalid_argument at set-up
 //   (parameters, node ids, shared nodes); compute() throws std::runtime_error only for a
 //   membrane node at a non-finite position (degenerate couples are counted in
 //   stats().degenerate and exert no force).
@@ -107,7 +107,6 @@
 
 #include "fdem/contact/friction.hpp"
 #include "fdem/core/node_force_scatter.hpp"
-#include "fdem/core/slot_gather.hpp"
 #include "fdem/core/term.hpp"
 #include "fdem/membrane/law.hpp"
 
@@ -319,7 +318,6 @@ class ParticleContact : public core::ForceTerm {
     fric_.clear();
     slot_node_.clear();
     slot_force_.clear();
-    gather_.build(n_nodes_, 0, [](std::size_t) { return 0; }, [](std::size_t) { return 0; }, [](std::size_t) { return true; });
     build_dense();
     e_penalty_ = e_spring_ = e_friction_ = surface_work_ = 0.0;
     stats_ = ContactStats{};
@@ -386,8 +384,6 @@ class ParticleContact : public core::ForceTerm {
     contact::save_states(a, fric_);
     a.put(slot_node_);
     a.put(slot_force_);
-    a.put(gather_.ptr);
-    a.put(gather_.code);
     for (const auto* v : {&q_energy_, &q_spring_, &q_diss_, &q_dist_}) a.put(*v);
     for (const auto* v : {&q_touch_, &q_dirty_, &q_bad_, &q_crossed_}) a.put(*v);
     for (double v : {e_penalty_, e_spring_, e_friction_, surface_work_}) a.put(v);
@@ -414,8 +410,6 @@ class ParticleContact : public core::ForceTerm {
     contact::load_states(a, fric_);
     a.get(slot_node_);
     a.get(slot_force_);
-    a.get(gather_.ptr);
-    a.get(gather_.code);
     for (auto* v : {&q_energy_, &q_spring_, &q_diss_, &q_dist_}) a.get(*v);
     for (auto* v : {&q_touch_, &q_dirty_, &q_bad_, &q_crossed_}) a.get(*v);
     for (double* v : {&e_penalty_, &e_spring_, &e_friction_, &surface_work_}) a.get(*v);
@@ -554,7 +548,6 @@ class ParticleContact : public core::ForceTerm {
   std::vector<contact::FrictionState> fric_;
   std::vector<std::int32_t> slot_node_;   // [couple][4]
   std::vector<double> slot_force_;        // [couple][4][3]
-  core::SlotGather gather_;               // node -> its couples' slots (the sums' order)
   core::NodeForceScatter scatter_;        // what the solver reads: the couples in contact, per node
   // per couple, per step
   std::vector<double> q_energy_, q_spring_, q_diss_, q_dist_;
@@ -943,8 +936,6 @@ class ParticleContact : public core::ForceTerm {
     fric_.swap(fric);
     slot_node_.swap(nodes);
     const std::size_t nq = couples_.size();
-    gather_.build(n_nodes_, 4 * nq, [&](std::size_t s) { return static_cast<std::int64_t>(slot_node_[s]); }, [](std::size_t s) { return 3 * s; },
-                  [](std::size_t) { return true; });
     build_dense();
     slot_force_.assign(12 * nq, 0.0);
     q_energy_.assign(nq, 0.0);
