@@ -213,8 +213,8 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     breakable particles' tets (fdem.physics.cohesive.mean_element_size) unless cohesive.l_e > 0.
     ``extra_nodes`` = (X (k, 3), mass (k,)): nodes of no bulk cell appended after the particles'
     (the membrane of the triaxial test), in the layout of the bulk and of the CIEs alike.
-    ``cohesive.numbering``: the CIEs in dolfinx's facet order ("facet") or sorted by their cells ("cell": the solver's gather then reads nearby force slots, 1.6x faster
-    per CIE at 100k P1 tets: docs/performance.md, "Cohesive interface elements"). Either way each
+    ``cohesive.numbering``: the CIEs sorted by their cells ("cell": the solver's gather then reads nearby force slots, 1.6x faster
+    per CIE at 100k P1 tets: docs/performance.md, "Cohesive interface elements") or in dolfinx's facet order ("facet"). Either way each
     facet gets the strength it is drawn in facet order: the two differ in the order of the sums.
     """
     from fdem.physics import cohesive as cohesive_mod

@@ -72,9 +72,10 @@ COHESIVE = Section({
     "beta": Param(1.0, "-", "power-law exponent of Eq. (9) (1 = linear criterion)", positive,
                   'paper: "between 1 and 2"'),
     "eta": Param(2.0, "-", "Benzeggagh-Kenane exponent (mixed_mode = benzeggagh-kenane only)", positive, "assumption"),
-    "numbering": Param("facet", doc='order of the CIEs: "facet" (dolfinx\'s facets, every documented run) or "cell" '
-                       '(sorted by their cells: 1.6x faster per CIE at 100k P1 tets; each facet keeps its strength, '
-                       'the sums run in another order)', check=one_of("facet", "cell"),
+    "numbering": Param("cell", doc='order of the CIEs: "cell" (sorted by their cells, so that the gather of their forces '
+                       'reads nearby memory: 1.6x faster per CIE at 100k P1 tets) or "facet" (dolfinx\'s facet order, '
+                       'the default until 2026-12-16); each facet keeps its strength, the sums run in another order',
+                       check=one_of("facet", "cell"),
                        source="ours: docs/performance.md, \"Cohesive interface elements\""),
 }, doc="Cohesive interface elements of breakable particles, paper Sect. 2.3 (fdem.physics.cohesive).",
    validate=_check_cohesive)

@@ -112,7 +112,7 @@ def _smooth_velocity(X: np.ndarray, side: float = 0.1, amplitude: float = 1e-3) 
 
 
 def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: int = 0, log=print,
-                   cie_order: str = "facet") -> list[dict]:
+                   cie_order: str = "cell") -> list[dict]:
     """Cost of the cohesive interface elements on the broken box: a CIE on every interior facet
     (fdem.physics.cohesive.COHESIVE defaults, lognormal f_t). Times the explicit loop with and without the
     CIEs at the same time step; the difference is the cohesive update (kernel + gather in the
