@@ -13,7 +13,6 @@ from __future__ import annotations
 import copy
 import json
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -65,23 +64,10 @@ def atomic_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _flatten(d: dict, prefix: tuple = ()) -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, prefix + (k,)))
-        else:
-            out[prefix + (k,)] = v
-    return out
-
-
 def config_mismatch(stored_toml: str, base_cfg: dict) -> list[str]:
     """Dotted keys in which a stored campaign config differs from base_cfg (run.threads and
     output.progress ignored: they do not change the results)."""
-    old = _flatten(tomllib.loads(stored_toml))
-    new = _flatten(tomllib.loads(config.dumps(base_cfg)))  # same normalisation as the stored file
-    keys = (set(old) | set(new)) - RESUME_IGNORED
-    return sorted(".".join(k) for k in keys if old.get(k, "<missing>") != new.get(k, "<missing>"))
+    return config.differing_keys(stored_toml, config.dumps(base_cfg), RESUME_IGNORED)  # same normalisation as the stored file
 
 
 @dataclass

@@ -119,5 +119,24 @@ def dumps(cfg: dict) -> str:
     return tomli_w.dumps(cfg)
 
 
+def differing_keys(old_toml: str, new_toml: str, ignore=frozenset()) -> list[str]:
+    """Dotted keys whose values differ between two configurations written by dumps(); a key in
+    `ignore` (a tuple of names, e.g. ("run", "threads")) or under an ignored section (("shear",))
+    is not compared."""
+    old, new = _flatten(tomllib.loads(old_toml)), _flatten(tomllib.loads(new_toml))
+    keys = {k for k in set(old) | set(new) if not any(k[:len(i)] == i for i in ignore)}
+    return sorted(".".join(k) for k in keys if old.get(k, "<missing>") != new.get(k, "<missing>"))
+
+
+def _flatten(d: dict, prefix: tuple = ()) -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, prefix + (k,)))
+        else:
+            out[prefix + (k,)] = v
+    return out
+
+
 def copy_config(cfg: dict) -> dict:
     return copy.deepcopy(cfg)

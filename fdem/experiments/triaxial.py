@@ -31,6 +31,7 @@ membrane contact actually applies; q, p; broken CIEs; energies.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import warnings
 import time as wallclock
@@ -61,6 +62,10 @@ from fdem.samples import sample as sample_mod
 # Below this enclosed void ratio the membrane has folded through the sample (it encloses less
 # than 90 % of the grains' volume): the run stops with an error.
 FOLDED_VOID_RATIO = -0.1
+
+# The first stage; its end checkpoint, checkpoint.after-consolidate.h5, is a consolidated sample
+# from which other runs shear (--start-from).
+CONSOLIDATE = "consolidate"
 
 
 def _check_specimen(s: dict, cfg: dict) -> None:
@@ -238,6 +243,7 @@ class TriaxialTest:
                       "velocity": None, "ramp": None, "n_broken_surface": 0, "consolidated": None, "snapshots": [],
                       "ring_z": None}
         self.out_dir: Path | None = None
+        self.started_from: dict | None = None  # the consolidated sample this run shears (consolidated_start)
 
     # --- geometry and measurements ------------------------------------------------------------
     def platen_z(self, name: str) -> float:
@@ -383,7 +389,7 @@ class TriaxialTest:
 
         max_consol = int(math.ceil(t["consolidation_max_time"] / dt))
         T_shear = sh["max_strain"] / self.eps_dot + sh["ramp_strain"] / self.eps_dot
-        return [Stage("consolidate", max_steps=max_consol, enter=consolidate_enter, exit=consolidate_exit,
+        return [Stage(CONSOLIDATE, max_steps=max_consol, enter=consolidate_enter, exit=consolidate_exit,
                       actions=[Every(every, consolidate_check, "consolidate")]),
                 Stage("shear", max_steps=int(math.ceil(1.5 * T_shear / dt)) + every, enter=shear_enter,
                       actions=[Every(every, shear_check, "shear")])]
@@ -413,13 +419,21 @@ class TriaxialTest:
         return ckpt.Policy(path=out_dir / "checkpoint.h5", minutes=self.cfg["triaxial"]["checkpoint_minutes"],
                            config_text=config_text, get_state=get_state, set_state=set_state)
 
-    def run(self, out_dir, progress: bool | None = None, resume: bool = False, observers=()) -> dict:
+    def run(self, out_dir, progress: bool | None = None, resume: bool = False, observers=(), start_from=None) -> dict:
+        """Runs the test into out_dir. resume: continue out_dir's own checkpoint. start_from: a
+        consolidated sample of another run (its checkpoint.after-consolidate.h5, or its folder):
+        this run shears it with its own [shear] section, all else must be the same."""
         out_dir = Path(out_dir)
         text = resume_text(self.cfg)
         ck = None
+        if resume and start_from is not None:
+            raise ConfigError("fdem triaxial: --resume continues this run's own checkpoint and --start-from shears "
+                              "another run's consolidated sample: give one of them")
         if resume:
             ck = ckpt.read(out_dir / "checkpoint.h5")
             ck.check_config(text)
+        elif start_from is not None:
+            ck = self.consolidated_start(start_from, text)
         self.out_dir = out_dir
         (out_dir / "snapshots").mkdir(parents=True, exist_ok=True)
         policy = self.checkpoint_policy(out_dir, text)
@@ -429,6 +443,25 @@ class TriaxialTest:
                                progress=progress, config_text=config.dumps(self.cfg),
                                finalize=lambda r, f, s: triaxial_figures.finalize(self, r, f, s), command="triaxial",
                                title=f"fdem triaxial: {self.sample_label()}", checkpoints=policy, resume=ck)
+
+    def consolidated_start(self, start_from, text: str) -> ckpt.Checkpoint:
+        """The checkpoint of a consolidated sample, checked to be one of this run's configuration
+        but for the shear section, then taken as this run's own (its later checkpoints carry this
+        run's configuration). The consolidation's rows come with it."""
+        path = Path(start_from)
+        if path.is_dir():
+            path = path / f"checkpoint.after-{CONSOLIDATE}.h5"
+        ck = ckpt.read(path)
+        pos = ck.state.get("position", {})
+        if pos.get("stage") != 1 or pos.get("started_at") is not None:
+            raise ConfigError(f"{path}: not a consolidated sample (the checkpoint a run writes when its consolidation ends, "
+                              f"checkpoint.after-{CONSOLIDATE}.h5)")
+        diff = config.differing_keys(ck.config_text, text, ignore={("shear",)})
+        if diff:
+            raise ConfigError(f"{path}: consolidated with other settings ({', '.join(diff[:6])}); a run that starts "
+                              "from it may change only the [shear] section")
+        self.started_from = {"checkpoint": str(path.resolve()), "config_sha256": ckpt.config_digest(ck.config_text)}
+        return dataclasses.replace(ck, config_text=text)
 
     def sample_label(self) -> str:
         return (f"{len(self.sample)} particles, {self.model.n_cells} P{self.model.layout.degree} tets, "
@@ -456,7 +489,8 @@ class _Columns(Term):
 
     def summary(self, run, rows):
         return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
-                "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement}
+                "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement,
+                "started_from": self.test.started_from}
 
 
 def add_parser(sub, common) -> None:
@@ -464,6 +498,9 @@ def add_parser(sub, common) -> None:
     common(p, "results/triaxial")
     p.add_argument("--sample", default=None, help="the sample folder (triaxial.sample), written by `fdem sample`")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    p.add_argument("--start-from", default=None, metavar="RUN",
+                   help="shear the consolidated sample of another run (its folder or its checkpoint.after-consolidate.h5) "
+                        "with this run's [shear] settings; everything else must be the same")
     p.set_defaults(func=_command)
 
 
@@ -477,7 +514,7 @@ def _command(args) -> int:
     print(f"triaxial: {test.sample_label()}; shearing at {test.eps_dot:.3g} 1/s (I = "
           f"{inertial_number(test.eps_dot, test.d50, cfg['material']['rho'], cfg['triaxial']['pressure']):.2g}) to "
           f"{100 * cfg['shear']['max_strain']:g} %, a history row every {test.history_every} steps")
-    s = test.run(args.out, progress=False if args.no_progress else None, resume=args.resume)
+    s = test.run(args.out, progress=False if args.no_progress else None, resume=args.resume, start_from=args.start_from)
     print(report_energies(s))
     print(f"triaxial: consolidated at e = {s['void_ratio_consolidated']:.4f}; q_peak {s['q_peak_Pa'] / 1e6:.3f} MPa at eps_a "
           f"{100 * s['eps_a_peak']:.2f} %, phi_p {s['phi_p_deg']:.1f} deg, eps_v at the end {100 * s['eps_v_end']:.2f} %, "

@@ -379,8 +379,11 @@ class Run:
         t0 = wallclock.perf_counter()
         last_write = [t0]
 
+        wall_before = float(resume.state.get("wall_s", 0.0)) if resume is not None else 0.0
+
         def state(pos: dict) -> dict:
             return {"position": pos, "columns": columns, "rows": ckpt.jsonable_rows(history.rows),
+                    "wall_s": wall_before + wallclock.perf_counter() - t0,
                     "frames": [list(f) for f in series.frames] if series else [],
                     "experiment": checkpoints.get_state()}
 
@@ -412,7 +415,8 @@ class Run:
             import shutil
 
             shutil.copyfile(checkpoints.path, checkpoints.stage_file(stages[-1].name))
-        wall = wallclock.perf_counter() - t0 + (resume.state.get("experiment", {}).get("wall_s_before", 0.0) if resume else 0.0)
+        session = wallclock.perf_counter() - t0
+        wall = wall_before + session  # the whole history's, earlier processes (resumed from) included
         command = command or self.name
         output.plot_energies(folder.partial("energy.png"), history.rows,
                              title or f"fdem {command}: {self.model.n_cells} P{self.model.layout.degree} tets")
@@ -434,7 +438,7 @@ class Run:
             "energy_residual": last["energy_residual"],
             "energy_residual_max": residual_max(history.rows),
             "field_frames": len(series.frames) if series else 0,
-            "cost_split_s": self.cost_split(wall),
+            "cost_split_s": self.cost_split(session),
         }
         for t in self.terms:
             summary.update(t.summary(self, history.rows))

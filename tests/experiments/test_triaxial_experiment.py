@@ -204,3 +204,35 @@ def test_the_demo_triaxial_config_is_valid_and_confines_the_demo_sample():
     assert (cfg["specimen"]["h"], cfg["membrane"]["thickness"], cfg["triaxial"]["pressure"]) == (0.008, 0.005, 8e5)
     pi = membrane_mod.confinement_number(cfg["membrane"], cfg["triaxial"]["pressure"], 0.0183)
     assert pi == pytest.approx(6.93, abs=0.01) and pi < membrane_mod.CONFINEMENT_NUMBER_LIMIT
+
+
+def test_a_run_started_from_another_runs_consolidated_sample_shears_it_with_its_own_settings(runs, tmp_path, capsys):
+    src = runs["one"][0]
+    # the same shear settings: the history of the run that consolidated it, bit for bit
+    same = tmp_path / "same"
+    s = triaxial.TriaxialTest(load(1)).run(same, progress=False, start_from=src)
+    assert (same / "history.csv").read_text() == (src / "history.csv").read_text()
+    assert s["started_from"]["checkpoint"] == str((src / "checkpoint.after-consolidate.h5").resolve())
+    # twice the strain rate: the consolidation's rows, then a shearing of its own at 40 1/s
+    other = tmp_path / "other"
+    triaxial.TriaxialTest(load(1, ["shear.strain_rate=40", "shear.max_strain=0.0012"])).run(
+        other, progress=False, start_from=src / "checkpoint.after-consolidate.h5")
+    cols, h = history(other)
+    _, h1 = history(src)
+    stage, t, ea = cols.index("stage"), cols.index("time_s"), cols.index("eps_a")
+    n0 = int((h1[:, stage] == 0).sum())
+    assert n0 > 3 and np.array_equal(h[:n0], h1[:n0])
+    assert h[-1, ea] >= 0.0012
+    rate = lambda a: (a[-1, ea] - a[-2, ea]) / (a[-1, t] - a[-2, t])  # past the smooth start
+    assert rate(h) == pytest.approx(40.0, rel=0.02) and rate(h1) == pytest.approx(20.0, rel=0.02)
+    # refused, one clear line each: a change outside [shear], a checkpoint that is not a consolidated
+    # sample, and --resume with --start-from
+    sets = [a for s in SHORT for a in ("--set", s)]
+    for extra, message in ((["--set", "triaxial.pressure=3e5", "--start-from", str(src)], "triaxial.pressure"),
+                           (["--start-from", str(src / "checkpoint.h5")], "not a consolidated sample"),
+                           (["--start-from", str(src), "--resume"], "give one of them")):
+        out = tmp_path / "refused"
+        assert cli.main(["triaxial", *sets, *extra, "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and err.count("\n") == 1
+        assert not (out / "summary.json").exists()
