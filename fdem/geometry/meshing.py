@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fdem.geometry import rigid
+from fdem.geometry.boundary_caps import peel_boundary_caps
 
 from fdem.config.params import Param, Section, one_of, positive
 from fdem.errors import ConfigError
@@ -73,12 +74,16 @@ class ParticleMesh:
     n_particles       number of particles
     geometry_order    1 (straight 4-node tets) or 2 (curved 10-node tets)
     physical_tags     (n_particles,) int32, gmsh physical-group tag of each particle
+    caps_removed, caps_volume  boundary caps peeled off hull meshes (generate_polyhedra) and
+                      their volume [m^3]
     """
     mesh: object
     particle_of_cell: np.ndarray
     n_particles: int
     geometry_order: int
     physical_tags: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    caps_removed: int = 0
+    caps_volume: float = 0.0
 
     @property
     def n_cells(self) -> int:
@@ -131,6 +136,14 @@ def _options(h: float | None) -> dict:
 # the worst element's step x 1.9 and the triaxial run's step 2.60e-9 -> 6.15e-9 s (x 2.36), 5 %
 # fewer tets, deterministic, meshing time unchanged (docs/performance.md).
 HULL_OPTIMIZE_THRESHOLD = 0.7
+
+# Boundary caps (fdem.geometry.boundary_caps) thinner than this fraction of their longest edge
+# are peeled off the hull meshes, while each particle loses at most HULL_CAP_VOLUME of its
+# volume: slivers on nearly flat hull edges that the optimizer cannot reach. Measured on the
+# demo sample at h = 8 mm (P1): the thinnest face that may touch 0.214 -> 0.90 mm, the stable
+# step x 1.35 (breakable) and x 1.63 (unbreakable) (docs/performance.md).
+HULL_CAP_RATIO = 0.15
+HULL_CAP_VOLUME = 5e-3
 
 
 @contextlib.contextmanager
@@ -414,8 +427,9 @@ def _polyhedra_input(hulls, placements, h, order, h_relative):
 def _mesh_hull(gmsh, hull, size, order):
     """Mesh ``hull`` in its body frame in the current (empty) gmsh model with the geo kernel:
     one point per vertex (element size ``size``), one line per edge shared by its two
-    triangles, one plane surface per triangle, a surface loop and a volume. Returns the node
-    coordinates (n, 3) and the tets (m, 4 or 10) as 0-based node indices, gmsh node order."""
+    triangles, one plane surface per triangle, a surface loop and a volume; then its thin
+    boundary caps are peeled off (HULL_CAP_RATIO). Returns the node coordinates (n, 3), the tets
+    (m, 4 or 10) as 0-based node indices in gmsh node order, and the caps removed."""
     geo = gmsh.model.geo
     pts = [geo.addPoint(*p, meshSize=size) for p in hull.vertices]
     lines = {}
@@ -443,7 +457,7 @@ def _mesh_hull(gmsh, hull, size, order):
         raise ValueError(f"gmsh made no tetrahedra for a hull (d_eq = {hull.d_eq} m), h = {size} m")
     order_of = np.argsort(tags)
     index = order_of[np.searchsorted(tags, nodes, sorter=order_of)]
-    return coords.reshape(-1, 3), index.reshape(-1, 4 if order == 1 else 10)
+    return peel_boundary_caps(coords.reshape(-1, 3), index.reshape(-1, 4 if order == 1 else 10), HULL_CAP_RATIO, HULL_CAP_VOLUME)
 
 
 def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: bool = False,
@@ -483,10 +497,12 @@ def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: 
             gmsh.model.remove()
             gmsh.model.setCurrent(assembly)
         first_node = first_elem = 1
+        caps, cap_volume = 0, 0.0
         for i, (hull, (R, t)) in enumerate(zip(hulls, pls)):
             gmsh.model.add(f"{assembly}-hull-{i}")
             try:
-                X, cells = _mesh_hull(gmsh, hull, h * hull.d_eq if h_relative else h, order)
+                X, cells, removed = _mesh_hull(gmsh, hull, h * hull.d_eq if h_relative else h, order)
+                caps, cap_volume = caps + removed.count, cap_volume + removed.volume
             finally:
                 gmsh.model.remove()
                 gmsh.model.setCurrent(assembly)
@@ -500,6 +516,7 @@ def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: 
             first_node += len(x)
             first_elem += len(cells)
         mesh = _to_particle_mesh(gmsh)
+        mesh.caps_removed, mesh.caps_volume = caps, cap_volume
         if msh_path is not None:
             gmsh.write(os.fspath(msh_path))
         return mesh
