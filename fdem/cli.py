@@ -34,11 +34,11 @@ def report_energies(s: dict) -> str:
 
 def modules():
     """The modules that register subcommands, in the order of the help text."""
-    from fdem.campaigns import weibull_campaign
+    from fdem.campaigns import triaxial_series, weibull_campaign
     from fdem.experiments import ALL
     from fdem.tools import bench
 
-    return [*ALL, weibull_campaign, bench]
+    return [*ALL, weibull_campaign, triaxial_series, bench]
 
 
 def build_parser() -> argparse.ArgumentParser:

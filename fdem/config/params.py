@@ -94,7 +94,7 @@ class Param:
         d = self.default
         if isinstance(d, str) and self.also and not isinstance(value, str):  # a word-valued default, numbers allowed
             return _coerce(where, 0.0, value)
-        if isinstance(d, list) and self.any_length and isinstance(value, list) and value:
+        if isinstance(d, list) and self.any_length and isinstance(value, list):
             d = [0.0] * len(value)
         return _coerce(where, d, value)
 

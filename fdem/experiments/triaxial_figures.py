@@ -49,6 +49,7 @@ def finalize(test, run, folder, summary: dict) -> None:
                     "h0_m": st["h0"], "V0_m3": st["V0"], "strain_rate_per_s": test.eps_dot,
                     "platen_speed_m_per_s": st["velocity"], "d50_m": test.d50, "setup_wall_s": test.setup_wall_s,
                     "history_every_steps": test.history_every})
+    summary.update(fragment_volumes(test, run))
     stats = run.solver_stats if hasattr(run, "solver_stats") else {}
     summary["advance_wall_s"] = getattr(run, "advance_wall", math.nan)
     summary["python_wall_s"] = summary["wall_s"] - summary["advance_wall_s"]
@@ -81,6 +82,22 @@ def finalize(test, run, folder, summary: dict) -> None:
 
 
 # --- Fig. 10 ---------------------------------------------------------------------------------------
+
+def fragment_volumes(test, run) -> dict:
+    """The volumes of the grains before the test (one per particle) and of the fragments at its
+    end (cells joined by intact CIEs), largest first [m^3], in the reference configuration: the
+    size distributions before and after (fdem.analysis.breakage)."""
+    from fdem.geometry.boundary_caps import tet_heights
+
+    X = test.model.layout.X
+    vol = tet_heights(X, test.model.layout.cell_nodes[:, :4])[0]
+    poc = np.asarray(test.particles.particle_of_cell)
+    grains = np.bincount(poc, weights=vol, minlength=test.particles.n_particles)
+    broken = test.cohesive.broken if test.cohesive is not None and test.cohesive.n_cie else None
+    pieces = np.bincount(run.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
+    return {"particle_volumes_m3": sorted(grains.tolist(), reverse=True),
+            "fragment_volumes_m3": sorted(pieces.tolist(), reverse=True)}
+
 
 def plot_stress_strain(path, rows: list[dict], label: str) -> None:
     plt = _plt()

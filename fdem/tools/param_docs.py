@@ -27,10 +27,11 @@ def sections() -> dict:
 
 def schemas() -> dict:
     """Every command's schema."""
+    from fdem.campaigns import triaxial_series
     from fdem.experiments import ALL
 
     out = {}
-    for m in ALL:
+    for m in (*ALL, triaxial_series):
         out.update(m.SCHEMAS)
     return out
 
