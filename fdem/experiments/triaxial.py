@@ -83,6 +83,11 @@ SPECIMEN = Section({
                                    "added fraction is in the summary); 1 = off", interval(0.5, 1.0),
                                    "ours: a quasi-static test; the slivers of the hull meshes would set the step "
                                    "(demo sample, h = 8 mm: dt x 3.3 for 0.18 % added mass, docs/triaxial.md)"),
+    "cap_ratio": Param(0.15, "-", "boundary caps (tets with two faces on nearly coplanar hull facets) thinner than this "
+                       "fraction of their longest edge are peeled off the hull meshes, each particle losing at most "
+                       "0.5 % of its volume (fdem.geometry.boundary_caps); 0 = the hulls exactly", interval(0.0, 0.5),
+                       "ours: demo sample, h = 8 mm: the thinnest face that may touch 0.214 -> 0.900 mm, dt x 1.35 "
+                       "breakable, x 1.63 unbreakable, 4.2e-4 of the volume (docs/triaxial.md)"),
 }, doc="The particles' mesh of the triaxial test (from the sample's hulls).", validate=_check_specimen)
 
 
@@ -183,7 +188,7 @@ class TriaxialTest:
         sp = cfg["specimen"]
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
         t0 = wallclock.perf_counter()
-        particles = self.sample.mesh(sp["h"], sp["order"], sp["h_relative"])
+        particles = self.sample.mesh(sp["h"], sp["order"], sp["h_relative"], cap_ratio=sp["cap_ratio"])
         X0 = np.asarray(particles.mesh.geometry.x, dtype=float)
         r_max = float(np.max(np.hypot(X0[:, 0], X0[:, 1])))
         z_lo, z_hi = min(0.0, float(X0[:, 2].min())), max(self.sample.height, float(X0[:, 2].max()))

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fdem.geometry import rigid
-from fdem.geometry.boundary_caps import peel_boundary_caps
+from fdem.geometry.boundary_caps import Removed, peel_boundary_caps
 
 from fdem.config.params import Param, Section, one_of, positive
 from fdem.errors import ConfigError
@@ -137,12 +137,10 @@ def _options(h: float | None) -> dict:
 # fewer tets, deterministic, meshing time unchanged (docs/performance.md).
 HULL_OPTIMIZE_THRESHOLD = 0.7
 
-# Boundary caps (fdem.geometry.boundary_caps) thinner than this fraction of their longest edge
-# are peeled off the hull meshes, while each particle loses at most HULL_CAP_VOLUME of its
-# volume: slivers on nearly flat hull edges that the optimizer cannot reach. Measured on the
-# demo sample at h = 8 mm (P1): the thinnest face that may touch 0.214 -> 0.90 mm, the stable
-# step x 1.35 (breakable) and x 1.63 (unbreakable) (docs/performance.md).
-HULL_CAP_RATIO = 0.15
+# With generate_polyhedra(..., cap_ratio > 0) the boundary caps (fdem.geometry.boundary_caps)
+# thinner than cap_ratio times their longest edge are peeled off the hull meshes, while each
+# particle loses at most HULL_CAP_VOLUME of its volume: slivers on nearly flat hull edges that the
+# optimizer cannot reach, which set the stable step (the triaxial specimen: specimen.cap_ratio).
 HULL_CAP_VOLUME = 5e-3
 
 
@@ -424,11 +422,11 @@ def _polyhedra_input(hulls, placements, h, order, h_relative):
     return hulls, checked
 
 
-def _mesh_hull(gmsh, hull, size, order):
+def _mesh_hull(gmsh, hull, size, order, cap_ratio=0.0):
     """Mesh ``hull`` in its body frame in the current (empty) gmsh model with the geo kernel:
     one point per vertex (element size ``size``), one line per edge shared by its two
-    triangles, one plane surface per triangle, a surface loop and a volume; then its thin
-    boundary caps are peeled off (HULL_CAP_RATIO). Returns the node coordinates (n, 3), the tets
+    triangles, one plane surface per triangle, a surface loop and a volume; then, if cap_ratio >
+    0, its thin boundary caps are peeled off. Returns the node coordinates (n, 3), the tets
     (m, 4 or 10) as 0-based node indices in gmsh node order, and the caps removed."""
     geo = gmsh.model.geo
     pts = [geo.addPoint(*p, meshSize=size) for p in hull.vertices]
@@ -457,11 +455,14 @@ def _mesh_hull(gmsh, hull, size, order):
         raise ValueError(f"gmsh made no tetrahedra for a hull (d_eq = {hull.d_eq} m), h = {size} m")
     order_of = np.argsort(tags)
     index = order_of[np.searchsorted(tags, nodes, sorter=order_of)]
-    return peel_boundary_caps(coords.reshape(-1, 3), index.reshape(-1, 4 if order == 1 else 10), HULL_CAP_RATIO, HULL_CAP_VOLUME)
+    X, cells = coords.reshape(-1, 3), index.reshape(-1, 4 if order == 1 else 10)
+    if cap_ratio <= 0:
+        return X, cells, Removed(0, 0.0)
+    return peel_boundary_caps(X, cells, cap_ratio, HULL_CAP_VOLUME)
 
 
 def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: bool = False,
-                       msh_path=None) -> ParticleMesh:
+                       msh_path=None, cap_ratio: float = 0.0) -> ParticleMesh:
     """Mesh every placed convex hull as its own body; particle i is ``hulls[i]``.
 
     hulls       list of fdem.geometry.polyhedra.Hull (body frame)
@@ -472,6 +473,9 @@ def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: 
     order       1 (4-node) or 2 (10-node) tetrahedra; the faces are flat, so both are exact
     msh_path    if given, the mesh is also written there (gmsh .msh 4.1, physical volume i+1 =
                 particle i), readable by `read_msh` (config ``mesh.shape = "file"``)
+    cap_ratio   > 0: peel off the boundary caps thinner than this fraction of their longest edge
+                (fdem.geometry.boundary_caps; at most HULL_CAP_VOLUME of each particle): the
+                particles are then no longer exactly their hulls; 0: the hulls exactly
 
     Each hull is meshed alone in its body frame (`_mesh_hull`, gmsh's geo kernel: the hull
     taken as it is, no OCC healing) and its nodes are then placed, x = R X + t: the packing is
@@ -501,7 +505,7 @@ def generate_polyhedra(hulls, placements, h: float, order: int = 1, h_relative: 
         for i, (hull, (R, t)) in enumerate(zip(hulls, pls)):
             gmsh.model.add(f"{assembly}-hull-{i}")
             try:
-                X, cells, removed = _mesh_hull(gmsh, hull, h * hull.d_eq if h_relative else h, order)
+                X, cells, removed = _mesh_hull(gmsh, hull, h * hull.d_eq if h_relative else h, order, cap_ratio)
                 caps, cap_volume = caps + removed.count, cap_volume + removed.volume
             finally:
                 gmsh.model.remove()

@@ -72,13 +72,15 @@ class Sample:
     def placed(self, i: int):
         return self.hulls[i].placed(self.rotations[i], self.translations[i])
 
-    def mesh(self, h: float, order: int = 1, h_relative: bool = False, msh_path=None):
+    def mesh(self, h: float, order: int = 1, h_relative: bool = False, msh_path=None, cap_ratio: float = 0.0):
         """The particles meshed at element size h (absolute [m], or a fraction of each d_eq)
-        and order 1 or 2, placed where the packing left them (fdem.geometry.meshing)."""
+        and order 1 or 2, placed where the packing left them (fdem.geometry.meshing; cap_ratio >
+        0 peels the thin boundary caps off, see generate_polyhedra)."""
         from fdem.geometry.meshing import generate_polyhedra
 
         try:
-            return generate_polyhedra(self.hulls, self.placements, h, order=order, h_relative=h_relative, msh_path=msh_path)
+            return generate_polyhedra(self.hulls, self.placements, h, order=order, h_relative=h_relative, msh_path=msh_path,
+                                      cap_ratio=cap_ratio)
         except ValueError as e:
             raise ConfigError(f"sample mesh: {e}") from None
 

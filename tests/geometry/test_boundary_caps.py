@@ -6,10 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fdem.experiments import triaxial
 from fdem.geometry import boundary_caps, meshing
 from fdem.samples import sample as sample_mod
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
+RATIO = triaxial.SPECIMEN.defaults()["cap_ratio"]  # the triaxial specimen's
 
 
 def roof(eps: float):
@@ -79,7 +81,7 @@ def test_ten_node_cells_lose_the_edge_node_only_the_cap_used():
 @pytest.mark.parametrize("order", [1, 2])
 def test_hull_meshes_of_the_tiny_sample_keep_closed_surfaces_and_lose_the_reported_volume(order):
     sample = sample_mod.load(SAMPLE)
-    P = sample.mesh(0.008, order)
+    P = sample.mesh(0.008, order, cap_ratio=RATIO)
     assert P.caps_removed > 0
     x = np.asarray(P.mesh.geometry.x)
     tets = P.mesh.geometry.dofmap.array.reshape(P.n_cells, -1)[:, :4]  # geometry nodes of the vertices
@@ -96,7 +98,7 @@ def test_hull_meshes_of_the_tiny_sample_keep_closed_surfaces_and_lose_the_report
     for p in range(len(hull_volume)):
         idx = np.flatnonzero(poc == p)
         n_bnd[idx] = boundary_caps._boundary(tets[idx]).sum(axis=1)
-    thin_caps = (n_bnd == 2) & (h.min(axis=1) < meshing.HULL_CAP_RATIO * longest)
+    thin_caps = (n_bnd == 2) & (h.min(axis=1) < RATIO * longest)
     print(f"[ measured ] tiny sample, h = 8 mm, P{order}: {P.caps_removed} caps removed, "
           f"{P.caps_volume / hull_volume.sum():.2e} of the volume; thin caps left: {thin_caps.sum()}")
     # what is left is a cap the budget or the manifold rule kept: none on this sample

@@ -44,9 +44,7 @@ def test_volumes_tags_and_cells(sample, meshes, order):
     assert m.physical_tags.tolist() == [1, 2, 3, 4]
     vol = per_particle(m, B.cell_volumes(m.mesh))
     ref = np.array([h.volume for h in hulls])
-    # the hull's volume less the boundary caps peeled off (fdem.geometry.boundary_caps), exactly
-    assert vol.sum() == pytest.approx(ref.sum() - m.caps_volume, rel=1e-12)
-    assert np.all(vol <= ref * (1 + 1e-12)) and np.all(vol >= ref * (1 - meshing.HULL_CAP_VOLUME) * (1 - 1e-12))
+    assert np.abs(vol / ref - 1).max() < 1e-10
     # every cell of particle i lies in hull i (its vertex mean inside all face planes)
     nd = 4 if order == 1 else 10
     x = m.mesh.geometry.x[m.mesh.geometry.dofmap.array.reshape(-1, nd)[:, :4]].mean(axis=1)
