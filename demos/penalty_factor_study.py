@@ -25,10 +25,11 @@
 #
 # On the unstructured mesh E_eff/E follows 1/(1 + c/alpha) with one constant c; Eq. (3) is
 # c = 1. Outputs: `penalty_factor_study.csv` and `penalty_factor_study.png` in OUT.
-# Runtime: about 2 minutes on 2 cores.
+# Runtime: about 2 minutes on 2 cores (`FDEM_DEMO_QUICK=1`: fewer cases, P1 only, ~20 s).
 
 # %%
 import csv
+import os
 import time
 from pathlib import Path
 
@@ -44,12 +45,14 @@ from fdem.experiments import effective_modulus
 from fdem.geometry import meshing
 from fdem.physics import bulk as model
 
-OUT = Path("results/penalty_factor_study")
+QUICK = os.environ.get("FDEM_DEMO_QUICK") == "1"
+OUT = Path(os.environ.get("FDEM_DEMO_OUT", "results")) / "penalty_factor_study"
 OUT.mkdir(parents=True, exist_ok=True)
 MAT = {"law": "neo-hookean", "E": 40e9, "nu": 0.2, "rho": 2700.0}
 COH = {**COHESIVE.defaults(), "enabled": True, "ft_cov": 0.0}   # compression only: no damage
 L = 0.05                                                     # cube edge [m]
-ALPHAS = [2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0]
+ALPHAS = [5.0, 50.0, 200.0] if QUICK else [2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0]
+ORDERS = (1,) if QUICK else (1, 2)
 rows = []
 t_start = time.perf_counter()
 
@@ -82,7 +85,7 @@ for alpha in ALPHAS:
 
 # %%
 cube = meshing.generate_box([L, L, L], 0.01, order=1)
-for order in (1, 2):
+for order in ORDERS:
     for alpha in ALPHAS:
         bm, cm = model.build_breakable_model(cube, order, MAT, {**COH, "alpha": alpha})
         r = effective_modulus.compress(bm, cm)
@@ -94,7 +97,7 @@ for order in (1, 2):
 # %%
 ALPHA = 50.0
 kn_fixed = None
-for h in (0.0167, 0.0125, 0.01, 0.0083, 0.00625):
+for h in ((0.0167, 0.01) if QUICK else (0.0167, 0.0125, 0.01, 0.0083, 0.00625)):
     pm = meshing.generate_box([L, L, L], h, order=1)
     bm, cm = model.build_breakable_model(pm, 1, MAT, {**COH, "alpha": ALPHA})
     r = effective_modulus.compress(bm, cm)
@@ -111,7 +114,7 @@ for h in (0.0167, 0.0125, 0.01, 0.0083, 0.00625):
 
 # %%
 fits = {}
-for order in (1, 2):
+for order in ORDERS:
     sel = [r for r in rows if r["study"] == "alpha" and r["specimen"] == "cube" and r["order"] == order]
     a = np.array([r["alpha"] for r in sel])
     y = np.array([r["E_eff_over_E"] for r in sel])
@@ -131,7 +134,7 @@ with open(OUT / "penalty_factor_study.csv", "w", newline="") as f:
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
 aa = np.geomspace(1.5, 300, 200)
 ax1.semilogx(aa, 1 / (1 + 1 / aa), "k-", label="Eq. (3): 1/(1 + 1/alpha)")
-for order, style in ((1, "C0"), (2, "C1")):
+for order, style in ((1, "C0"), (2, "C1"))[:len(ORDERS)]:
     c, worst = fits[order]
     ax1.semilogx(aa, 1 / (1 + c / aa), "--", color=style, label=f"fit 1/(1 + {c:.2f}/alpha), P{order}")
     sel = [r for r in rows if r["study"] == "alpha" and r["specimen"] == "cube" and r["order"] == order]
@@ -160,3 +163,18 @@ fig.tight_layout()
 fig.savefig(OUT / "penalty_factor_study.png", dpi=120)
 print(f"wrote {OUT / 'penalty_factor_study.csv'} and {OUT / 'penalty_factor_study.png'} "
       f"in {time.perf_counter() - t_start:.0f} s")
+
+# %% [markdown]
+# ## Checks
+# The layered column is Eq. (3)'s own set-up: its modulus follows Eq. (3) within 1 %; on the
+# unstructured cube the modulus grows with alpha toward E, and the one-constant law fits every
+# point within 3 %.
+
+# %%
+for r in (r for r in rows if r["specimen"] == "column"):
+    assert abs(r["E_eff_over_E"] / r["eq3_over_E"] - 1) < 0.01, r
+for order in ORDERS:
+    y = [r["E_eff_over_E"] for r in rows if r["study"] == "alpha" and r["specimen"] == "cube" and r["order"] == order]
+    assert all(b > a for a, b in zip(y, y[1:])) and y[-1] < 1.0
+    assert fits[order][1] < 0.03, fits[order]
+print("checks passed")
