@@ -42,7 +42,7 @@ MESH = Section({
     "h": Param(0.01, "m", "target element size (gmsh edge length)", positive, 'paper Sect. 3: "approximately 10 mm"'),
     "order": Param(2, doc="element order: 1 (4-node) or 2 (10-node tets)", check=one_of(1, 2),
                    source='paper Sect. 3: "quadratic tetrahedral elements"'),
-    "file": Param("", doc="gmsh .msh file when shape = \"file\" (4- or 10-node tets; one particle per volume or physical group)"),
+    "file": Param("", doc="gmsh .msh file (4- or 10-node tets; one particle per volume or physical group), or a .geo script meshed with its own options (meshes/), when shape = \"file\""),
     "layout": Param("continuous", doc="node layout: continuous (unbreakable particles) or broken (every tet owns its nodes: CIEs)",
                     check=one_of("continuous", "broken"), source="docs/theory.md Sect. 1: the broken (DG) space carries the CIEs"),
 }, doc="The particle mesh (fdem.geometry.meshing): generated with gmsh or read from a file.", validate=_check_mesh)
@@ -280,7 +280,9 @@ def generate_boxes(boxes, h: float, order: int = 1) -> ParticleMesh:
 # ---------------------------------------------------------------------------------------------
 
 def read_msh(path) -> ParticleMesh:
-    """Read a gmsh .msh file of 4-node or 10-node tetrahedra; particles are gmsh volumes.
+    """Read a gmsh .msh file of 4-node or 10-node tetrahedra; particles are gmsh volumes. A
+    gmsh .geo script (e.g. meshes/sphere.geo) is meshed first, with the options it sets (3D,
+    then to Mesh.ElementOrder).
 
     With physical volume groups, each group is one particle (volumes in no group are dropped
     with a warning, as gmsh itself does when saving); without, each meshed volume entity is one
@@ -293,6 +295,11 @@ def read_msh(path) -> ParticleMesh:
     with _gmsh_model() as gmsh:
         try:
             gmsh.merge(path)
+            if path.endswith(".geo"):
+                order = int(gmsh.option.getNumber("Mesh.ElementOrder"))
+                gmsh.model.mesh.generate(3)
+                if order == 2:
+                    gmsh.model.mesh.setOrder(2)
         except Exception as err:
             raise ValueError(f"gmsh could not read {path}: {err}") from None
         meshed = {}                                      # volume tag -> element type

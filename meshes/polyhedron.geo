@@ -1,0 +1,49 @@
+// A grain of the granular samples (Sect. 4.1) in its simplest form: the convex hull of 6 points
+// on an ellipsoid of semi-axes 10, 8 and 6 mm (an octahedron; fdem.geometry.polyhedra draws 12
+// points at random by default), one plane surface per hull triangle as fdem meshes its hulls
+// (fdem.geometry.meshing._mesh_hull), 4-node tets at h = 4 mm. Units: m.
+// Read by fdem with mesh.shape = "file", mesh.file = "meshes/polyhedron.geo"; or: gmsh -3 meshes/polyhedron.geo
+General.NumThreads = 1;
+Mesh.Algorithm = 6;
+Mesh.Algorithm3D = 1;
+Mesh.MeshSizeMin = 0.004;
+Mesh.MeshSizeMax = 0.004;
+Mesh.ElementOrder = 1;
+h = 0.004;
+Point(1) = {0.01, 0, 0, h};
+Point(2) = {-0.01, 0, 0, h};
+Point(3) = {0, 0.008, 0, h};
+Point(4) = {0, -0.008, 0, h};
+Point(5) = {0, 0, 0.006, h};
+Point(6) = {0, 0, -0.006, h};
+Line(1) = {1, 3};
+Line(2) = {3, 5};
+Line(3) = {1, 5};
+Line(4) = {2, 3};
+Line(5) = {2, 5};
+Line(6) = {2, 4};
+Line(7) = {4, 5};
+Line(8) = {1, 4};
+Line(9) = {1, 6};
+Line(10) = {3, 6};
+Line(11) = {2, 6};
+Line(12) = {4, 6};
+Curve Loop(1) = {1, 2, -3};
+Plane Surface(1) = {1};
+Curve Loop(2) = {-4, 5, -2};
+Plane Surface(2) = {2};
+Curve Loop(3) = {6, 7, -5};
+Plane Surface(3) = {3};
+Curve Loop(4) = {-8, 3, -7};
+Plane Surface(4) = {4};
+Curve Loop(5) = {-1, 9, -10};
+Plane Surface(5) = {5};
+Curve Loop(6) = {4, 10, -11};
+Plane Surface(6) = {6};
+Curve Loop(7) = {-6, 11, -12};
+Plane Surface(7) = {7};
+Curve Loop(8) = {8, 12, -9};
+Plane Surface(8) = {8};
+Surface Loop(1) = {1, 2, 3, 4, 5, 6, 7, 8};
+Volume(1) = {1};
+Physical Volume(1) = {1};
