@@ -126,8 +126,10 @@ def _fit_diameter(d: float, sigmas: list[float]) -> dict:
     return out
 
 
-def _plot(path: Path, per_d: list[dict], sigmas: dict[float, list[float]], size_eff: dict | None, base: dict) -> None:
-    """Weibull plot (paper Fig. 4) and, with >= 2 diameters, ln sigma_0 vs ln d (Eq. 14)."""
+def _plot(path: Path, per_d: list[dict], sigmas: dict[float, list[float]], size_eff: dict | None, base: dict,
+          warning: str = "") -> None:
+    """Weibull plot (paper Fig. 4) and, with >= 2 diameters, ln sigma_0 vs ln d (Eq. 14);
+    `warning` (excluded runs, truncated strengths) is printed across the plot in red."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,6 +170,9 @@ def _plot(path: Path, per_d: list[dict], sigmas: dict[float, list[float]], size_
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="lower right")
+    if warning:
+        ax.text(0.02, 0.98, warning, transform=ax.transAxes, va="top", ha="left", fontsize=9, color="red", wrap=True,
+                bbox={"facecolor": "white", "edgecolor": "red", "alpha": 0.9})
     if two:
         ax = axes[0, 1]
         d = np.asarray(size_eff["diameters_m"])
@@ -236,11 +241,29 @@ def _collect(out_dir: Path, records: list[dict], diameters: list[float], base_d:
     result["unbroken_runs"] = [{"diameter_m": r["diameter_m"], "run": r["run"], "seed": r["seed"],
                                 "peak_force_N": float(r["summary"]["peak_force_N"])}
                                for r in records if r["status"] == "unbroken"]
+    result["strengths_truncated"] = sum(int(r["summary"].get("strengths_truncated", 0)) for r in done)
+    result["runs_with_truncated_strengths"] = sum(int(r["summary"].get("strengths_truncated", 0)) > 0 for r in done)
     result["ranks"] = size
     result["wall_s"] = wall_s
-    _plot(out_dir / "weibull.png", per_d, sigmas, size_eff, base)
+    result["warning"] = campaign_warning(result)
+    _plot(out_dir / "weibull.png", per_d, sigmas, size_eff, base, result["warning"])
     write_json(out_dir / "weibull.json", result)  # atomic (temp + os.replace), written last
     return result
+
+
+def campaign_warning(result: dict) -> str:
+    """What the fit leaves out or changes, in words ("" if nothing): excluded runs (failed, or
+    unbroken at the maximum travel: the sample is censored) and strengths truncated at the
+    snap-back limit (cohesive.energy_scaling = "none")."""
+    parts = []
+    nf, nu = len(result["failed_runs"]), len(result["unbroken_runs"])
+    if nf or nu:
+        parts.append(f"{nf + nu} of {result['runs'] * len(result['per_diameter'])} runs EXCLUDED from the fit "
+                     f"({nf} failed, {nu} unbroken): the sample is biased")
+    if result["strengths_truncated"]:
+        parts.append(f"{result['strengths_truncated']} CIE strengths truncated at the snap-back limit in "
+                     f"{result['runs_with_truncated_strengths']} runs")
+    return "; ".join(parts)
 
 
 def _print(line: str) -> None:
@@ -289,6 +312,8 @@ def run_campaign(base_cfg: dict, out_dir: str | Path, runs: int = 30, diameters:
             f"excluded: {len(result['failed_runs'])} failed, {len(result['unbroken_runs'])} unbroken)")
     else:
         log(f"weibull: {result['error']}")
+    if result["warning"]:
+        log(f"WARNING: {result['warning']}")
     se = result.get("size_effect")
     if se and "slope" in se:
         log(f"size effect (Eq. 14): slope of ln sigma_0 vs ln d = {se['slope']:.4f}, m implied = {se['m_implied']:.3f}")

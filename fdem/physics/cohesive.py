@@ -72,6 +72,15 @@ COHESIVE = Section({
     "beta": Param(1.0, "-", "power-law exponent of Eq. (9) (1 = linear criterion)", positive,
                   'paper: "between 1 and 2"'),
     "eta": Param(2.0, "-", "Benzeggagh-Kenane exponent (mixed_mode = benzeggagh-kenane only)", positive, "assumption"),
+    "correlation_length": Param(0.0, "m", "correlation length of a lognormal random field of the strengths (weak zones "
+                                "spanning several CIEs, fdem.physics.strength_field); 0 = independent draws per CIE",
+                                nonnegative, "ours: issue, realistic grain-strength statistics"),
+    "energy_scaling": Param("none", doc='fracture energies of CIEs whose strength is drawn away from the mean: "none" '
+                            '(G_IC, G_IIC the same for all; a strength above the snap-back limit sqrt(2 G k) is truncated '
+                            'to it and counted, strengths_truncated) or "hillerborg" (G_IC, G_IIC of each CIE scale with '
+                            '(f_t / ft_mean)^2, (c / c_mean)^2: every CIE keeps the characteristic length E G / f_t^2 of the '
+                            'mean one, and none snaps back)', check=one_of("none", "hillerborg"),
+                            source="ours; Hillerborg et al. 1976, docs/sources.md [S39]"),
     "numbering": Param("cell", doc='order of the CIEs: "cell" (sorted by their cells, so that the gather of their forces '
                        'reads nearby memory: 1.6x faster per CIE at 100k P1 tets) or "facet" (dolfinx\'s facet order, '
                        'the default until 2026-12-16); each facet keeps its strength, the sums run in another order',
@@ -160,6 +169,7 @@ class CohesiveModel(Term):
     ft: np.ndarray
     c: np.ndarray
     local_facets: np.ndarray | None = None
+    truncated: int = 0  # strengths truncated to the snap-back limit (fracture_energies)
 
     name = "cohesive"
 
@@ -190,7 +200,8 @@ class CohesiveModel(Term):
         last = rows[-1]
         return {"n_cie": self.n_cie, "l_e_m": self.l_e, "kn_Pa_per_m": self.kn, "alpha": self.alpha,
                 "broken_cie": int(last["broken_cie"]), "broken_fraction": last["broken_fraction"],
-                "broken_area_m2": last["broken_area_m2"], "Ed_J": last["Ed_J"], "Ef_J": last["Ef_J"]}
+                "broken_area_m2": last["broken_area_m2"], "Ed_J": last["Ed_J"], "Ef_J": last["Ef_J"],
+                "strengths_truncated": self.truncated}
 
     def cell_fields(self, run) -> dict:
         """The largest damage D of every tet's CIEs (D stays 1 on removed CIEs) and the number of
@@ -207,7 +218,8 @@ class CohesiveModel(Term):
         return {"cie_damage": damage, "broken_faces": free}
 
     def describe(self) -> str:
-        return f"{self.n_cie} CIEs (alpha = {self.alpha:g}, l_e = {self.l_e:.3e} m, k_n = {self.kn:.3e} Pa/m)"
+        cut = f", {self.truncated} strengths truncated to the snap-back limit" if self.truncated else ""
+        return f"{self.n_cie} CIEs (alpha = {self.alpha:g}, l_e = {self.l_e:.3e} m, k_n = {self.kn:.3e} Pa/m{cut})"
 
     def copy(self) -> "CohesiveModel":
         """The same CIEs with an independent copy of the C++ state (a second run from here)."""
@@ -226,7 +238,8 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
 
     ``params`` is the config section ``cohesive`` (COHESIVE); ``l_e`` the element
     size of Eq. (4)-(5) (``params['l_e']`` overrides it when > 0). Strengths: f_t lognormal
-    (mean ``ft_mean``, coefficient of variation ``ft_cov``, seeded with ``seed``); c from the
+    (mean ``ft_mean``, coefficient of variation ``ft_cov``, seeded with ``seed``; independent per
+    CIE, or a field correlated over ``correlation_length`` when > 0); c from the
     paper's relation c = (f_c/f_t) f_t (1 - sin phi_i) / (2 cos phi_i) per CIE (so it scales
     with f_t) unless ``c`` > 0 sets one value for all; G_IC, G_IIC the same for all CIEs.
     ``draw_index`` (n,): CIE i takes the draw_index[i]-th strength drawn (the CIEs renumbered
@@ -236,21 +249,24 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
         l_e = params["l_e"]
     kn, ks = penalty_stiffness(material["E"], material["nu"], params["alpha"], l_e)
     n = int(cie_nodes.shape[0])
-    ft = sample_strengths(params["ft_mean"], params["ft_cov"], n, seed)
-    if draw_index is not None:
-        ft = np.ascontiguousarray(ft[np.asarray(draw_index, dtype=np.int64)])
-    phi_i = math.radians(params["phi_i_deg"])
-    if params["c"] > 0:
-        c = np.full(n, float(params["c"]))
+    if params["correlation_length"] > 0:  # a field at the CIE centroids: independent of the numbering
+        from fdem.physics.strength_field import lognormal_field
+
+        centroids = np.asarray(X)[np.asarray(cie_nodes)[:, 0, :3]].mean(axis=1)
+        ft = lognormal_field(centroids, params["ft_mean"], params["ft_cov"], params["correlation_length"], seed)
     else:
-        c = np.asarray(_kernels.cohesive.cohesion_from_ft(ft, phi_i, params["fc_over_ft"]))
+        ft = sample_strengths(params["ft_mean"], params["ft_cov"], n, seed)
+        if draw_index is not None:
+            ft = np.ascontiguousarray(ft[np.asarray(draw_index, dtype=np.int64)])
+    phi_i = math.radians(params["phi_i_deg"])
+    ft, c, GIc, GIIc, truncated = fracture_energies(ft, params, kn, ks)
     shared = kernel_params(_kernels.cohesive.Params(), kn=kn, ks=ks, tan_phi_i=math.tan(phi_i),
                            tan_phi_f=math.tan(math.radians(params["phi_f_deg"])), law=MIXED_MODE_LAWS[params["mixed_mode"]],
                            beta=params["beta"], eta=params["eta"])
     try:
         elements = _kernels.cohesive.Elements(
             np.ascontiguousarray(cie_nodes, dtype=np.int32), np.ascontiguousarray(X, dtype=np.float64), shared,
-            ft=ft, c=c, GIc=np.full(n, float(params["GIc"])), GIIc=np.full(n, float(params["GIIc"])))
+            ft=ft, c=c, GIc=GIc, GIIc=GIIc)
     except ValueError as e:
         hint = ""
         if "snap-back" in str(e):
@@ -258,4 +274,48 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
                     "the fracture energies, or lower the strengths")
         raise ConfigError(f"cohesive: {e}{hint}") from None
     return CohesiveModel(elements=elements, cells=np.ascontiguousarray(cie_cells, dtype=np.int32), l_e=float(l_e),
-                         kn=kn, ks=ks, alpha=float(params["alpha"]), ft=np.asarray(ft), c=c)
+                         kn=kn, ks=ks, alpha=float(params["alpha"]), ft=np.asarray(ft), c=c, truncated=truncated)
+
+
+# A strength truncated to the snap-back limit sits this far below it (relative), so that the
+# softening branch keeps a length (delta_f > delta_0 in law.hpp).
+SNAP_BACK_MARGIN = 1e-3
+
+
+def fracture_energies(ft: np.ndarray, params: dict, kn: float, ks: float):
+    """(ft, c, GIc, GIIc, truncated) per CIE from the drawn tensile strengths (cohesive.energy_scaling).
+
+    c from the paper's relation c = (f_c/f_t) f_t (1 - sin phi_i)/(2 cos phi_i), or params c > 0
+    for all. The law needs 2 G_IC > f_t^2/k_n and 2 G_IIC > c^2/k_s (else delta_f <= delta_0: the
+    softening branch would snap back). "hillerborg": G_IC, G_IIC scale with (f_t/ft_mean)^2 and
+    (c/c_mean)^2, so every CIE meets the conditions if the mean one does. "none": G the same for
+    all, and a strength above the largest that meets both (less SNAP_BACK_MARGIN) is set to it;
+    the count is returned (the strength distribution is truncated there).
+    """
+    phi_i = math.radians(params["phi_i_deg"])
+    ratio = params["fc_over_ft"] * (1 - math.sin(phi_i)) / (2 * math.cos(phi_i))  # c / f_t of the relation
+    fixed_c = params["c"] > 0
+    n = len(ft)
+    GIc, GIIc = float(params["GIc"]), float(params["GIIc"])
+
+    def cohesion(f):
+        if fixed_c:
+            return np.full(len(f), float(params["c"]))
+        return np.asarray(_kernels.cohesive.cohesion_from_ft(np.ascontiguousarray(f, dtype=float), phi_i, params["fc_over_ft"]))
+
+    if params["energy_scaling"] == "hillerborg":
+        c = cohesion(ft)
+        c_mean = float(cohesion(np.array([float(params["ft_mean"])]))[0])
+        return ft, c, GIc * (ft / params["ft_mean"]) ** 2, GIIc * (c / c_mean) ** 2, 0
+    f_max = math.sqrt(2 * GIc * kn)
+    if not fixed_c:
+        f_max = min(f_max, math.sqrt(2 * GIIc * ks) / ratio)
+    cap = (1 - SNAP_BACK_MARGIN) * f_max
+    if params["ft_mean"] > cap:
+        raise ConfigError(f"cohesive: the mean strength ft_mean = {params['ft_mean']:.4g} Pa is above the snap-back limit "
+                          f"{f_max:.4g} Pa of G_IC, G_IIC at k_n = {kn:.3e}, k_s = {ks:.3e} Pa/m (the softening branch "
+                          "would snap back): raise cohesive.alpha or the fracture energies, or lower the strength")
+    over = ft > cap
+    if over.any():
+        ft = np.where(over, cap, ft)
+    return np.ascontiguousarray(ft), cohesion(ft), np.full(n, GIc), np.full(n, GIIc), int(over.sum())

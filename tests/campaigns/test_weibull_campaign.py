@@ -175,7 +175,11 @@ def test_failed_and_unbroken_runs_are_listed_and_excluded(tmp_path):
     run_lines = [line for line in log if line.startswith("[rank 0] d = 60.0 mm, run ")]
     assert len(run_lines) == 30
     assert sum("FAILED" in line for line in run_lines) == 1 and sum("unbroken" in line for line in run_lines) == 1
-    assert "excluded: 1 failed, 1 unbroken" in log[-1]
+    assert "excluded: 1 failed, 1 unbroken" in log[-2]
+    # said loudly: in the fit (weibull.json) and on the figure, and as the log's last line
+    assert res["warning"].startswith("2 of 30 runs EXCLUDED from the fit (1 failed, 1 unbroken)")
+    assert log[-1] == "WARNING: " + res["warning"]
+    assert json.loads((out / "weibull.json").read_text())["warning"] == res["warning"]
     assert (out / "d060.0mm" / "run_0003" / "error.txt").exists()
     rows = read_csv(out / "strengths.csv")
     assert [int(r["run"]) for r in rows] == [i for i in range(30) if i != 3]  # finished runs, unbroken included

@@ -252,3 +252,39 @@ def test_breakage_run_writes_history_with_fracture_terms(tmp_path):
     assert m.cell_data["cie_damage"][0].max() == 1.0
     assert m.cell_data["broken_faces"][0].sum() == 2 * summary["broken_cie"]
     assert "[cohesive]" in (out / "config.toml").read_text()
+
+
+def _separate_cies(n):
+    """n P1 CIEs on separate unit triangles (nodes 6i..6i+2 face A, 6i+3..6i+5 face B)."""
+    tri = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    X = np.vstack([tri + [2.0 * i, 0.0, 0.0] for i in range(n) for _ in (0, 1)])
+    nodes = np.arange(6 * n).reshape(n, 2, 3)
+    return X, nodes
+
+
+@pytest.mark.parametrize("scaling", ["none", "hillerborg"])
+def test_high_scatter_strengths_run_truncated_or_with_scaled_fracture_energies(scaling):
+    # CoV 0.8 at alpha = 5: the upper tail of the lognormal would snap back with the same G for all
+    params = {**COH, "ft_cov": 0.8, "alpha": 5.0, "energy_scaling": scaling}
+    kn, ks = cohesive.penalty_stiffness(MAT["E"], MAT["nu"], params["alpha"], 0.01)
+    ft0 = cohesive.sample_strengths(params["ft_mean"], params["ft_cov"], 20000, 3)
+    ft, c, GIc, GIIc, truncated = cohesive.fracture_energies(ft0, params, kn, ks)
+    assert np.all(2 * GIc > ft ** 2 / kn) and np.all(2 * GIIc > c ** 2 / ks)  # no CIE snaps back
+    if scaling == "none":
+        over = ft != ft0
+        assert truncated == over.sum() > 0 and np.array_equal(ft[~over], ft0[~over])
+        assert np.all(ft[over] == ft[over][0]) and np.all(ft0[over] > ft[over][0])  # one cap, above every kept draw
+        assert ft[over][0] >= ft[~over].max() and np.all(GIc == params["GIc"])
+        print(f"[ measured ] CoV 0.8, alpha 5: {truncated} of {len(ft)} strengths truncated at {ft[over][0] / 1e6:.2f} MPa "
+              f"(mean {params['ft_mean'] / 1e6:g} MPa)")
+    else:
+        assert truncated == 0 and np.array_equal(ft, ft0)
+        assert np.allclose(GIc / ft ** 2, params["GIc"] / params["ft_mean"] ** 2, rtol=1e-12)  # E G / f_t^2 the same
+        assert np.allclose(GIIc / c ** 2, GIIc[0] / c[0] ** 2, rtol=1e-12)
+    # the elements of such a draw build (the C++ law refuses any CIE that would snap back)
+    X, nodes = _separate_cies(2000)
+    m = cohesive.build_cohesive(X, nodes, np.zeros((2000, 2), dtype=np.int32), MAT, params, 3, 0.01)
+    assert (m.truncated > 0) == (scaling == "none") and m.n_cie == 2000
+    with pytest.raises(ConfigError, match="snap-back"):  # the mean itself beyond the limit stays a config error
+        cohesive.build_cohesive(X[:6], nodes[:1], np.zeros((1, 2), dtype=np.int32), MAT,
+                                {**params, "ft_cov": 0.0, "GIc": 0.5 * params["ft_mean"] ** 2 / kn}, 3, 0.01)
