@@ -24,7 +24,6 @@
 # Runtime: a few seconds (`FDEM_DEMO_QUICK=1`: fewer increments, the same checks).
 
 # %%
-import math
 import os
 from pathlib import Path
 
