@@ -248,7 +248,6 @@ class TriaxialTest:
                       "velocity": None, "ramp": None, "n_broken_surface": 0, "consolidated": None, "snapshots": [],
                       "ring_z": None}
         self.out_dir: Path | None = None
-        self.started_from: dict | None = None  # the consolidated sample this run shears (consolidated_start)
 
     # --- geometry and measurements ------------------------------------------------------------
     def platen_z(self, name: str) -> float:
@@ -465,8 +464,10 @@ class TriaxialTest:
         if diff:
             raise ConfigError(f"{path}: consolidated with other settings ({', '.join(diff[:6])}); a run that starts "
                               "from it may change only the [shear] section")
-        self.started_from = {"checkpoint": str(path.resolve()), "config_sha256": ckpt.config_digest(ck.config_text)}
-        return dataclasses.replace(ck, config_text=text)
+        state = copy.deepcopy(ck.state)  # the experiment state goes on in this run's checkpoints: so does where it began
+        state.setdefault("experiment", {})["started_from"] = {"checkpoint": str(path.resolve()),
+                                                              "config_sha256": ckpt.config_digest(ck.config_text)}
+        return dataclasses.replace(ck, config_text=text, state=state)
 
     def sample_label(self) -> str:
         return (f"{len(self.sample)} particles, {self.model.n_cells} P{self.model.layout.degree} tets, "
@@ -495,7 +496,7 @@ class _Columns(Term):
     def summary(self, run, rows):
         return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
                 "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement,
-                "started_from": self.test.started_from}
+                "started_from": self.test.state.get("started_from")}  # consolidated_start
 
 
 def add_parser(sub, common) -> None:
