@@ -117,6 +117,8 @@ def table(runs: list[SeriesRun], h: float | None = None) -> list[dict]:
         if "note" in s:
             row["note"] = s["note"]
         row.update(breakage_indices(r, h))
+        band = r.summary.get("shear_band") or {}
+        row["band_breakage_concentration"] = float(band.get("concentration", math.nan))  # fdem.analysis.shear_band
         rows.append(row)
     return rows
 

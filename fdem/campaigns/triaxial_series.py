@@ -78,7 +78,7 @@ SCHEMA = triaxial.SCHEMA.replace(series=SERIES)
 SCHEMAS = {"triaxial-series": SCHEMA}
 
 CSV_KEYS = ["name", "kind", "sigma_3_Pa", "ft_mean_Pa", "q_peak_Pa", "eps_a_peak", "E_i_Pa", "E_50_Pa", "phi_p_deg",
-            "psi_max_deg", "D_max", "eps_v_end", "eps_v_max", "M", "broken_fraction_end", "B_r", "B_r_resolution", "B_einav"]
+            "psi_max_deg", "D_max", "eps_v_end", "eps_v_max", "M", "broken_fraction_end", "B_r", "B_r_resolution", "B_einav", "band_breakage_concentration"]
 
 
 def _mpa(v: float) -> str:

@@ -76,6 +76,8 @@ def finalize(test, run, folder, summary: dict) -> None:
     snaps = st["snapshots"]
     if snaps:
         pics = [dict(s, **np.load(test.out_dir / "snapshots" / s["file"])) for s in snaps]
+        if len(pics) >= 2:
+            summary["shear_band"] = breakage_location(test, pics[0], pics[-1])
         plot_deformation(folder.partial("deformation.png"), test, pics)
         plot_cut_plane(folder.partial("cut_plane.png"), test, pics[-1])
         write_membrane_series(folder, test, pics)
@@ -97,6 +99,29 @@ def fragment_volumes(test, run) -> dict:
     pieces = np.bincount(run.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
     return {"particle_volumes_m3": sorted(grains.tolist(), reverse=True),
             "fragment_volumes_m3": sorted(pieces.tolist(), reverse=True)}
+
+
+def breakage_location(test, first: dict, last: dict) -> dict:
+    """The band of the grains of largest non-affine displacement between two snapshots (a quarter
+    of the volume) and the share of the broken CIEs in it (fdem.analysis.shear_band)."""
+    from fdem.analysis import shear_band
+    from fdem.geometry.boundary_caps import tet_heights
+
+    cn = test.model.layout.cell_nodes[:, :4]
+    vol = tet_heights(test.model.layout.X, cn)[0]
+    poc = np.asarray(test.particles.particle_of_cell)
+    n = test.particles.n_particles
+    grains = np.bincount(poc, weights=vol, minlength=n)
+
+    def centroids(x):
+        c = np.asarray(x).reshape(-1, 3)[cn].mean(axis=1) * vol[:, None]
+        return np.stack([np.bincount(poc, weights=c[:, k], minlength=n) for k in range(3)], axis=1) / grains[:, None]
+
+    band = shear_band.band_grains(shear_band.non_affine_displacement(centroids(first["x"]), centroids(last["x"]), grains),
+                                  grains)
+    broken = np.asarray(last["broken"], dtype=bool)
+    per_grain = np.bincount(poc[test.cohesive.cells[broken, 0]], minlength=n) if broken.any() else np.zeros(n)
+    return {**shear_band.breakage_in_band(per_grain, band, grains), "from_eps_a": first["eps_a"], "to_eps_a": last["eps_a"]}
 
 
 def plot_stress_strain(path, rows: list[dict], label: str) -> None:

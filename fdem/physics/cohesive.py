@@ -311,7 +311,7 @@ def fracture_energies(ft: np.ndarray, params: dict, kn: float, ks: float):
     if not fixed_c:
         f_max = min(f_max, math.sqrt(2 * GIIc * ks) / ratio)
     cap = (1 - SNAP_BACK_MARGIN) * f_max
-    if params["ft_mean"] > cap:
+    if n and params["ft_mean"] > cap:  # (no CIEs: nothing to snap back)
         raise ConfigError(f"cohesive: the mean strength ft_mean = {params['ft_mean']:.4g} Pa is above the snap-back limit "
                           f"{f_max:.4g} Pa of G_IC, G_IIC at k_n = {kn:.3e}, k_s = {ks:.3e} Pa/m (the softening branch "
                           "would snap back): raise cohesive.alpha or the fracture energies, or lower the strength")

@@ -88,6 +88,13 @@ def test_short_breakable_run_balances_its_energy_and_keeps_the_grains_inside(run
     # and the step came from the assembled estimate, never above the bounds'
     assert s["step_estimate"] == "assembled" and s["lanczos_converged"]
     assert s["omega2_max_per_s2"] <= s["omega2_bounds_per_s2"]
+    # the grains' and fragments' volumes (size distributions before and after): the same solid volume
+    assert len(s["particle_volumes_m3"]) == 19 and len(s["fragment_volumes_m3"]) >= 19
+    assert sum(s["fragment_volumes_m3"]) == pytest.approx(sum(s["particle_volumes_m3"]), rel=1e-12)
+    # where the breakage lies: the band of largest non-affine grain displacement holds a quarter of the volume
+    band = s["shear_band"]
+    assert 0.25 <= band["band_volume_fraction"] < 0.5 and 1 <= band["band_grains"] < 19
+    assert band["broken_cie"] == s["broken_cie"]
 
 
 def test_unbreakable_run_from_the_same_packing_has_no_cohesive_elements_and_balances(tmp_path, runs):
