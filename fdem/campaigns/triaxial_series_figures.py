@@ -42,6 +42,14 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+def _label(ax, xlabel: str, ylabel: str, title: str, legend_size: int = 8) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=legend_size)
+
+
 def write_all(out: Path, runs: list[ts.SeriesRun], base_cfg: dict) -> list[str]:
     s = base_cfg["series"]
     pressure_runs = {k: ts._pressure_runs(runs, k) for k in ("breakable", "unbreakable")}
@@ -122,11 +130,8 @@ def stress_dilatancy(path: Path, by_kind: dict) -> str:
             ax.plot(d, pooled["M"] + pooled["k"] * d, "-" if kind == "breakable" else "--", color="k",
                     label=f"{kind}: q/p = {pooled['M']:.2f} + {pooled['k']:.2f} d (r² {pooled['r2']:.2f})")
     ax.axvline(0.0, color="k", lw=0.6)
-    ax.set_xlabel(r"dilatancy $d = -d\varepsilon_v/d\varepsilon_d$")
-    ax.set_ylabel(r"stress ratio $\eta = q/p$")
-    ax.set_title("stress-dilatancy (Fig. 11); M = q/p at d = 0")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _label(ax, r"dilatancy $d = -d\varepsilon_v/d\varepsilon_d$", r"stress ratio $\eta = q/p$",
+           "stress-dilatancy (Fig. 11); M = q/p at d = 0", 7)
     return _save(fig, path)
 
 
@@ -188,11 +193,8 @@ def net_compaction(path: Path, pairs) -> str:
     for (b, u), color in zip(pairs, _colors(len(pairs))):
         _, bf, dev = ts.net_compaction(b, u)
         ax.plot(100 * bf, 100 * dev, "o-", ms=3, color=color, label=f"$\\sigma_3$ = {b.sigma_3 / 1e6:g} MPa")
-    ax.set_xlabel("broken CIEs [%]")
-    ax.set_ylabel(r"$\varepsilon_v$ breakable $-$ unbreakable [%] (net compaction +)")
-    ax.set_title("volumetric compaction from breakage (Fig. 19)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    _label(ax, "broken CIEs [%]", r"$\varepsilon_v$ breakable $-$ unbreakable [%] (net compaction +)",
+           "volumetric compaction from breakage (Fig. 19)")
     return _save(fig, path)
 
 
@@ -205,9 +207,5 @@ def gradation(path: Path, runs: list[ts.SeriesRun]) -> str:
         g = breakage.gradation_from_volumes(np.asarray(r.summary["fragment_volumes_m3"]))
         ax.step(1e3 * g.d_m, 100 * g.passing, where="post", color=color, label=f"after, {r.sigma_3 / 1e6:g} MPa")
     ax.set_xscale("log")
-    ax.set_xlabel("equivalent diameter [mm] (log scale)")
-    ax.set_ylabel("mass passing [%]")
-    ax.set_title("size distribution before and after the test")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    _label(ax, "equivalent diameter [mm] (log scale)", "mass passing [%]", "size distribution before and after the test")
     return _save(fig, path)
