@@ -140,7 +140,7 @@ def pressure_fits(runs: list[SeriesRun]) -> dict:
     _check_runs(runs)
     out = {}
     for kind in ("breakable", "unbreakable"):
-        mine = _pressure_runs(runs, kind)
+        mine = pressure_runs(runs, kind)
         if not mine:
             continue
         rows = [dict(_shear_summary(r), sigma_3=r.sigma_3) for r in mine]
@@ -164,7 +164,9 @@ def pressure_fits(runs: list[SeriesRun]) -> dict:
     return out
 
 
-def _pressure_runs(runs: list[SeriesRun], kind: str) -> list[SeriesRun]:
+def pressure_runs(runs: list[SeriesRun], kind: str) -> list[SeriesRun]:
+    """The runs of one kind that form its pressure series: one crushability (the most common
+    ft_mean), one run per pressure (the first), by sigma_3."""
     mine = [r for r in runs if r.kind == kind]
     if kind == "breakable" and mine:  # one crushability: the most common strength
         strengths = [r.ft_mean for r in mine]

@@ -52,22 +52,22 @@ def _label(ax, xlabel: str, ylabel: str, title: str, legend_size: int = 8) -> No
 
 def write_all(out: Path, runs: list[ts.SeriesRun], base_cfg: dict) -> list[str]:
     s = base_cfg["series"]
-    pressure_runs = {k: ts._pressure_runs(runs, k) for k in ("breakable", "unbreakable")}
+    by_kind = {k: ts.pressure_runs(runs, k) for k in ("breakable", "unbreakable")}
     written = []
-    if any(pressure_runs.values()):
-        written.append(pressure_series(out / "pressure_series.png", pressure_runs))
-        written.append(stress_dilatancy(out / "stress_dilatancy.png", pressure_runs))
-    if sum(len({r.sigma_3 for r in v}) >= 2 for v in pressure_runs.values()):
+    if any(by_kind.values()):
+        written.append(pressure_series(out / "pressure_series.png", by_kind))
+        written.append(stress_dilatancy(out / "stress_dilatancy.png", by_kind))
+    if sum(len({r.sigma_3 for r in v}) >= 2 for v in by_kind.values()):
         written.append(moduli_strength(out / "moduli_strength.png", runs))
     p0 = s["strength_pressure"]
     strength_runs = sorted({r.ft_mean: r for r in runs if r.breakable and math.isclose(r.sigma_3, p0)
                             and "rate" not in r.name and "-h" not in r.name}.values(), key=lambda r: r.ft_mean)
     if len(strength_runs) >= 2:
         written.append(crushability_series(out / "crushability_series.png", strength_runs))
-    pairs = [(b, u) for b in pressure_runs["breakable"] for u in pressure_runs["unbreakable"] if math.isclose(b.sigma_3, u.sigma_3)]
+    pairs = [(b, u) for b in by_kind["breakable"] for u in by_kind["unbreakable"] if math.isclose(b.sigma_3, u.sigma_3)]
     if pairs:
         written.append(net_compaction(out / "net_compaction.png", pairs))
-    with_fragments = [r for r in pressure_runs["breakable"] if "fragment_volumes_m3" in r.summary]
+    with_fragments = [r for r in by_kind["breakable"] if "fragment_volumes_m3" in r.summary]
     if with_fragments:
         written.append(gradation(out / "gradation.png", with_fragments))
     return written
@@ -140,7 +140,7 @@ def moduli_strength(path: Path, runs: list[ts.SeriesRun]) -> str:
     fits = ts.pressure_fits(runs)
     fig, axes = plt.subplots(1, 2, figsize=(12, 5))
     for kind, marker in (("breakable", "o"), ("unbreakable", "s")):
-        mine = ts._pressure_runs(runs, kind)
+        mine = ts.pressure_runs(runs, kind)
         if not mine:
             continue
         rows = [tx.summarize(r.history, sigma_3=r.sigma_3) for r in mine]

@@ -20,6 +20,7 @@ import numpy as np
 
 from fdem.analysis import triaxial as tx
 from fdem.errors import ConfigError
+from fdem.fem import dolfinx_backend
 from fdem.run import output
 
 
@@ -49,7 +50,8 @@ def finalize(test, run, folder, summary: dict) -> None:
                     "h0_m": st["h0"], "V0_m3": st["V0"], "strain_rate_per_s": test.eps_dot,
                     "platen_speed_m_per_s": st["velocity"], "d50_m": test.d50, "setup_wall_s": test.setup_wall_s,
                     "history_every_steps": test.history_every})
-    summary.update(fragment_volumes(test, run))
+    volumes = grain_volumes(test)
+    summary.update(fragment_volumes(test, run, volumes))
     stats = run.solver_stats if hasattr(run, "solver_stats") else {}
     summary["advance_wall_s"] = getattr(run, "advance_wall", math.nan)
     summary["python_wall_s"] = summary["wall_s"] - summary["advance_wall_s"]
@@ -77,7 +79,7 @@ def finalize(test, run, folder, summary: dict) -> None:
     if snaps:
         pics = [dict(s, **np.load(test.out_dir / "snapshots" / s["file"])) for s in snaps]
         if len(pics) >= 2:
-            summary["shear_band"] = breakage_location(test, pics[0], pics[-1])
+            summary["shear_band"] = breakage_location(test, pics[0], pics[-1], volumes)
         plot_deformation(folder.partial("deformation.png"), test, pics)
         plot_cut_plane(folder.partial("cut_plane.png"), test, pics[-1])
         write_membrane_series(folder, test, pics)
@@ -85,33 +87,34 @@ def finalize(test, run, folder, summary: dict) -> None:
 
 # --- Fig. 10 ---------------------------------------------------------------------------------------
 
-def fragment_volumes(test, run) -> dict:
-    """The volumes of the grains before the test (one per particle) and of the fragments at its
-    end (cells joined by intact CIEs), largest first [m^3], in the reference configuration: the
-    size distributions before and after (fdem.analysis.breakage)."""
-    from fdem.geometry.boundary_caps import tet_heights
-
-    X = test.model.layout.X
-    vol = tet_heights(X, test.model.layout.cell_nodes[:, :4])[0]
+def grain_volumes(test) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(volume of every cell, particle of every cell, volume of every grain) [m^3], reference
+    configuration (fdem.fem.dolfinx_backend.cell_volumes)."""
+    vol = dolfinx_backend.cell_volumes(test.particles.mesh)
     poc = np.asarray(test.particles.particle_of_cell)
-    grains = np.bincount(poc, weights=vol, minlength=test.particles.n_particles)
+    return vol, poc, np.bincount(poc, weights=vol, minlength=test.particles.n_particles)
+
+
+def fragment_volumes(test, run, volumes) -> dict:
+    """The volumes of the grains before the test (one per particle) and of the fragments at its
+    end (cells joined by intact CIEs), largest first [m^3]: the size distributions before and
+    after (fdem.analysis.breakage). volumes: grain_volumes(test)."""
+    vol, _, grains = volumes
     broken = test.cohesive.broken if test.cohesive is not None and test.cohesive.n_cie else None
     pieces = np.bincount(run.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
     return {"particle_volumes_m3": sorted(grains.tolist(), reverse=True),
             "fragment_volumes_m3": sorted(pieces.tolist(), reverse=True)}
 
 
-def breakage_location(test, first: dict, last: dict) -> dict:
+def breakage_location(test, first: dict, last: dict, volumes) -> dict:
     """The band of the grains of largest non-affine displacement between two snapshots (a quarter
-    of the volume) and the share of the broken CIEs in it (fdem.analysis.shear_band)."""
+    of the volume) and the share of the broken CIEs in it (fdem.analysis.shear_band).
+    volumes: grain_volumes(test)."""
     from fdem.analysis import shear_band
-    from fdem.geometry.boundary_caps import tet_heights
 
+    vol, poc, grains = volumes
     cn = test.model.layout.cell_nodes[:, :4]
-    vol = tet_heights(test.model.layout.X, cn)[0]
-    poc = np.asarray(test.particles.particle_of_cell)
-    n = test.particles.n_particles
-    grains = np.bincount(poc, weights=vol, minlength=n)
+    n = len(grains)
 
     def centroids(x):
         c = np.asarray(x).reshape(-1, 3)[cn].mean(axis=1) * vol[:, None]
