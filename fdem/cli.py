@@ -6,6 +6,7 @@ exit code 2; an unstable run exit code 3."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from fdem.errors import ConfigError, FdemError, InstabilityError
@@ -36,9 +37,9 @@ def modules():
     """The modules that register subcommands, in the order of the help text."""
     from fdem.campaigns import triaxial_series, weibull_campaign
     from fdem.experiments import ALL
-    from fdem.tools import bench
+    from fdem.tools import bench, bench_ranks
 
-    return [*ALL, weibull_campaign, triaxial_series, bench]
+    return [*ALL, weibull_campaign, triaxial_series, bench, bench_ranks]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,8 +57,23 @@ def commands_with_out() -> list[str]:
     return sorted(name for name, p in sub.choices.items() if any("--out" in a.option_strings for a in p._actions))
 
 
+def mpi_world_size() -> int:
+    """The number of MPI ranks this process was started among (1 outside mpirun), from the
+    launcher's environment (no MPI call)."""
+    for k in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"):
+        if os.environ.get(k, "").isdigit():
+            return int(os.environ[k])
+    return 1
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    ranks = mpi_world_size()
+    if ranks > 1 and not getattr(args, "mpi", False):
+        print(f"fdem: error: `fdem {args.command}` runs as one process: under mpirun -n {ranks} every rank would run it "
+              f"whole (on several ranks: fdem elastic, breakage, contact, triaxial, weibull, triaxial-series; docs/parallel.md)",
+              file=sys.stderr)
+        return 2
     try:
         if getattr(args, "out", None):  # before any work: a bad --out is bad input
             from fdem.run.output import check_out_dir

@@ -44,6 +44,12 @@ void bind_contact(py::module_ m) {
       .def(py::init(&make_contact), py::arg("X"), py::arg("cells"), py::arg("vertices"), py::arg("particle"), py::arg("ext_cells"),
            py::arg("ext_faces"), py::arg("cie_cells"), py::arg("params"))
       .def("copy", [](const contact::Driver& d) { return std::make_shared<contact::Driver>(d); }, "an independent copy (same state)")
+      .def("set_partition", [](contact::Driver& d, const parallel::Communicator& c, carray<std::int32_t> particle_owner, carray<std::int32_t> cie_global) {
+            d.set_partition(c, particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size());
+          }, py::arg("comm"), py::arg("particle_owner"), py::arg("cie_global"),
+           "distribute over the ranks of comm (docs/parallel.md): the rank of each particle, this rank's CIEs in the topology's numbering")
+      .def_property_readonly("distributed", &contact::Driver::distributed)
+      .def_property_readonly("n_ghost_nodes", &contact::Driver::n_ghost_nodes, "nodes of other ranks this rank reads at every step")
       .def("attach_cohesive", &contact::Driver::attach_cohesive, py::arg("cohesive"),
            "the cohesive elements whose removals free faces (the CIEs the driver was built with)")
       .def("add_platen", [](contact::Driver& d, carray<double> point, carray<double> normal, double k) {

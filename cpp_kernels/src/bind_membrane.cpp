@@ -3,6 +3,7 @@
 #include <memory>
 
 #include "bindings.hpp"
+#include "fdem/parallel/communicator.hpp"
 #include "fdem/membrane/contact.hpp"
 #include "fdem/membrane/elements.hpp"
 
@@ -128,6 +129,8 @@ void bind_membrane(py::module_ m) {
   py::class_<membrane::ParticleContact, core::ForceTerm, std::shared_ptr<membrane::ParticleContact>>(m, "ParticleContact")
       .def(py::init(&make_contact), py::arg("membrane_triangles"), py::arg("X"), py::arg("params"), py::arg("particle_triangles") = py::none(),
            "contact of the membrane triangles with the particle surface triangles (both (n, 3), outward) on a layout with reference positions X")
+      .def("set_partition", &membrane::ParticleContact::set_partition, py::arg("comm"),
+           "MPI ranks (docs/parallel.md): the membrane nodes' contact forces summed over the ranks at every step")
       .def("set_particle_surface", [](membrane::ParticleContact& c, carray<std::int32_t> tri) {
             require(tri.size() == 0 || (tri.ndim() == 2 && tri.shape(1) == 3), "particle triangles must be (n, 3) node ids");
             c.set_particle_surface(tri.data(), tri.size() / 3);

@@ -29,6 +29,13 @@ void bind_solver(py::module_ m) {
               d[py::str(s.terms[k]->name())] = k < s.term_seconds.size() ? s.term_seconds[k] : 0.0;
             return d;
           }, "wall time spent in each term's compute [s], by term name (diagnostics: not part of the state)")
+      .def("set_owned_nodes", [](solver::ExplicitSolver& s, carray<std::uint8_t> owned, bool book_shared) {
+            require(owned.size() == s.n_nodes(), "owned must have one flag per node");
+            s.set_owned_nodes(owned.data(), book_shared);
+          }, py::arg("owned"), py::arg("book_shared"),
+           "MPI ranks (docs/parallel.md): 0 another rank's node, 1 own, 2 shared (advanced by every rank, its energies booked where book_shared); before initialise()")
+      .def("set_term_weight", &solver::ExplicitSolver::set_term_weight, py::arg("term"), py::arg("weight"),
+           "weight of term k's energies in energies() (0 on all ranks but one for a term every rank computes alike)")
       .def_property_readonly("fused", &solver::ExplicitSolver::fused, "every node in at most one bulk cell: one sweep per step")
       .def_property_readonly("n_nodes", &solver::ExplicitSolver::n_nodes)
       .def_property_readonly("x", [](py::object self) { return view3(self.cast<solver::ExplicitSolver&>().x, self); })

@@ -52,6 +52,7 @@ inline py::array_t<double> copy3(const Eigen::Vector3d& v) {
 }
 
 void bind_core(py::module_ m);
+void bind_parallel(py::module_ m);
 void bind_bulk(py::module_ m);
 void bind_cohesive(py::module_ m);
 void bind_contact(py::module_ m);

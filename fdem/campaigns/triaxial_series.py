@@ -218,7 +218,7 @@ def add_parser(subparsers, common=None) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="random seed (run.seed)")
     p.add_argument("--out", default="results/triaxial-series", help="series folder (default results/triaxial-series)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_series)
+    p.set_defaults(func=cmd_series, mpi=True)  # the runs split over the ranks
     return p
 
 

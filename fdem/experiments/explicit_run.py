@@ -63,16 +63,25 @@ def add_parser(sub, common) -> None:
     for name, (schema, text) in COMMANDS.items():
         p = sub.add_parser(name, help=text)
         common(p, f"results/{name}")
-        p.set_defaults(func=_command, schema=schema)
+        p.set_defaults(func=_command, schema=schema, mpi=True)  # the particles split over the ranks
 
 
 def _command(args) -> int:
     from fdem.cli import report_energies
 
+    from mpi4py import MPI
+
+    from fdem.parallel.partition import abort_on_error
+
     cfg = config.load(args.schema, args.config, args.set, args.seed)
-    r = Run.from_config(cfg, name=args.command)
-    print(f"fdem {args.command}: {r.describe()}")
-    s = execute(r, cfg, args.out, args.command, progress=False if args.no_progress else None)
-    print(report_energies(s))
-    print(f"output: {args.out}/ (summary.json, history.csv, config.toml, energy.png, fields.pvd)")
+    comm = MPI.COMM_WORLD  # under mpirun -n N: the particles split over the N ranks (fdem.parallel)
+    with abort_on_error(comm):
+        r = Run.from_config(cfg, name=args.command, comm=comm)
+        talk = comm.Get_rank() == 0
+        if talk:
+            print(f"fdem {args.command}: {r.describe()}" + (f", {comm.Get_size()} MPI ranks" if comm.Get_size() > 1 else ""))
+        s = execute(r, cfg, args.out, args.command, progress=False if args.no_progress or not talk else None)
+    if talk:
+        print(report_energies(s))
+        print(f"output: {args.out}/ (summary.json, history.csv, config.toml, energy.png, fields.pvd)")
     return 0

@@ -181,7 +181,8 @@ class TriaxialTest:
 
     command_name = "triaxial"
 
-    def __init__(self, cfg: dict, log=print):
+    def __init__(self, cfg: dict, log=print, comm=None):
+        """comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel)."""
         self.cfg, self.log = cfg, log
         t, m = cfg["triaxial"], cfg["membrane"]
         self.sample = sample_mod.load(t["sample"])
@@ -218,9 +219,14 @@ class TriaxialTest:
         pressure = PressureLoad(membrane.triangles, X, t["pressure"], ramp=t["pressure_ramp"], t_start=0.0, name="confining",
                                 area_factor=(apothem - skin) / apothem)
         self.columns = _Columns(self)
+        partition = None
+        if comm is not None and comm.Get_size() > 1:
+            from fdem.parallel.partition import Partition
+
+            partition = Partition.of(particles, comm)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
-                          name="triaxial")
+                          name="triaxial", partition=partition)
         self.model, self.particles, self.cohesive = model, particles, cohesive
         self.contact, self.platens, self.membrane, self.mcontact, self.pressure = contact, contact.platens, membrane, mcontact, pressure
         self.solver = self.engine.solver
@@ -316,8 +322,9 @@ class TriaxialTest:
         run.solver.set_prescribed(self.ring_dofs, vel.ravel())
 
     def update_surface(self) -> None:
-        """The particle surface of the membrane contact: exterior faces and fracture faces."""
-        coh = self.cohesive
+        """The particle surface of the membrane contact: exterior faces and fracture faces (on MPI
+        ranks, of this rank's particles: the run's own cohesive term)."""
+        coh = self.engine.cohesive
         n = int(coh.elements.n_broken) if coh is not None and coh.n_cie else 0
         if n != self.state["n_broken_surface"]:
             tri = np.concatenate([self.surface0, membrane_mod.fracture_triangles(self.model, coh)])
@@ -405,8 +412,8 @@ class TriaxialTest:
         for target in self.cfg["shear"]["snapshot_strains"]:
             if target not in taken and eps >= target - 0.5 * self.cfg["shear"]["history_strain"]:
                 name = f"snapshot_{len(self.state['snapshots']):02d}.npz"
-                broken = self.cohesive.broken if self.cohesive is not None and self.cohesive.n_cie else np.zeros(0, bool)
-                np.savez_compressed(self.out_dir / "snapshots" / name, x=np.asarray(run.solver.x), broken=broken)
+                x, broken = run.positions(), run.broken_cie()  # the whole model (collective on MPI ranks)
+                np.savez_compressed(self.out_dir / "snapshots" / name, x=x, broken=broken)
                 self.state["snapshots"].append({"target": target, "eps_a": eps, "file": name, "q_Pa": run.rows[-1]["q_Pa"]})
 
     # --- running -----------------------------------------------------------------------------------
@@ -438,6 +445,11 @@ class TriaxialTest:
             ck.check_config(text)
         elif start_from is not None:
             ck = self.consolidated_start(start_from, text)
+        part = self.engine.partition
+        if part is not None and part.rank != 0:  # MPI ranks: rank 0 writes the folder, the others a scratch copy
+            import tempfile
+
+            out_dir = Path(tempfile.mkdtemp(prefix=f"fdem-triaxial-rank{part.rank}-"))
         self.out_dir = out_dir
         (out_dir / "snapshots").mkdir(parents=True, exist_ok=True)
         policy = self.checkpoint_policy(out_dir, text)
@@ -493,6 +505,11 @@ class _Columns(Term):
     def columns(self, run, e):
         return self.test.measure(e)
 
+    def distribute(self, partition):
+        """Its columns come from what every rank has alike (the membrane, the platens) or what the
+        other terms sum over the ranks."""
+        return self
+
     def summary(self, run, rows):
         return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
                 "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement,
@@ -507,14 +524,29 @@ def add_parser(sub, common) -> None:
     p.add_argument("--start-from", default=None, metavar="RUN",
                    help="shear the consolidated sample of another run (its folder or its checkpoint.after-consolidate.h5) "
                         "with this run's [shear] settings; everything else must be the same")
-    p.set_defaults(func=_command)
+    p.set_defaults(func=_command, mpi=True)  # the particles split over the ranks
 
 
 def _command(args) -> int:
     from fdem.cli import report_energies
 
     sets = list(args.set) + ([f"triaxial.sample={str(args.sample)!r}".replace("'", '"')] if args.sample else [])
+    from mpi4py import MPI
+
+    from fdem.parallel.partition import abort_on_error
+
     cfg = config.load(SCHEMA, args.config, sets, args.seed)
+    comm = MPI.COMM_WORLD  # under mpirun -n N: the particles split over the N ranks (fdem.parallel)
+    if comm.Get_size() > 1:
+        with abort_on_error(comm):
+            test = TriaxialTest(cfg, comm=comm)
+            s = test.run(args.out, progress=False, resume=args.resume, start_from=args.start_from)
+        if comm.Get_rank() != 0:
+            return 0
+        print(f"fdem triaxial: {test.describe()}, {comm.Get_size()} MPI ranks")
+        print(report_energies(s))
+        print(f"output: {args.out}/")
+        return 0
     test = TriaxialTest(cfg)
     print(f"fdem triaxial: {test.describe()}")
     print(f"triaxial: {test.sample_label()}; shearing at {test.eps_dot:.3g} 1/s (I = "

@@ -100,7 +100,7 @@ def fragment_volumes(test, run, volumes) -> dict:
     end (cells joined by intact CIEs), largest first [m^3]: the size distributions before and
     after (fdem.analysis.breakage). volumes: grain_volumes(test)."""
     vol, _, grains = volumes
-    broken = test.cohesive.broken if test.cohesive is not None and test.cohesive.n_cie else None
+    broken = run.broken_cie() if test.cohesive is not None and test.cohesive.n_cie else None  # the whole model's
     pieces = np.bincount(run.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
     return {"particle_volumes_m3": sorted(grains.tolist(), reverse=True),
             "fragment_volumes_m3": sorted(pieces.tolist(), reverse=True)}

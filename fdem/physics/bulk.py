@@ -255,16 +255,45 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     return bulk_model, cie
 
 
-def make_solver(model: BulkModel, dt: float, cohesive=None, contact=None, extra=()):
+def make_solver(model: BulkModel, dt: float, cohesive=None, contact=None, extra=(), cells=None):
     """The explicit solver on a bulk model with the force terms given (Terms or None), installed
     in the order cohesive, contact, extra. The terms are live: the solver advances their own
-    state (copy a term's kernel for an independent second run)."""
-    solver = _kernels.solver.ExplicitSolver(model.blocks, model.mass, model.layout.X)
+    state (copy a term's kernel for an independent second run). cells (n_cells,) bool: the
+    bulk of these cells only (an MPI rank's, fdem.parallel), on all the nodes."""
+    blocks = model.blocks if cells is None else [block_of_cells(model, cells)]
+    solver = _kernels.solver.ExplicitSolver(blocks, model.mass, model.layout.X)
     solver.dt = dt
     for t in (cohesive, contact, *extra):
         if t is not None and t.kernel is not None:
             solver.add_term(t.kernel)
     return solver
+
+
+def block_of_cells(model: BulkModel, cells: np.ndarray):
+    """A C++ bulk block of some cells of the model (mask), on all its nodes: the same tets, law,
+    material and viscosity as the model's block has for them."""
+    cells = np.asarray(cells, dtype=bool)
+    lay = model.layout
+    dphi, w = reference_element.basis_gradients(lay.degree)
+    blk = _kernels.bulk.Elements(np.ascontiguousarray(lay.cell_nodes[cells]), lay.X, dphi, w)
+    mu, lam = lame(model.material["E"], model.material["nu"])
+    n = blk.n_cells
+    blk.set_material(LAWS[model.material["law"]], np.full(n, mu), np.full(n, lam))
+    if model.bulk_viscosity > 0:
+        cd = dilatational_wave_speed(model.material["E"], model.material["nu"], model.material["rho"])
+        blk.set_viscosity(model.bulk_viscosity * model.material["rho"] * cd * model.element_length()[cells])
+    return blk
+
+
+def node_ownership(model: BulkModel, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(own, shared) node masks of an MPI rank whose cells are `cells` (mask): the nodes of its
+    cells, and the nodes of no cell (a membrane: every rank advances it alike)."""
+    lay = model.layout
+    in_cell = np.zeros(lay.n_nodes, dtype=bool)
+    in_cell[lay.cell_nodes.ravel()] = True
+    mine = np.zeros(lay.n_nodes, dtype=bool)
+    mine[lay.cell_nodes[np.asarray(cells, dtype=bool)].ravel()] = True
+    return mine, ~in_cell
 
 
 def with_mass_scaling(model: BulkModel, omega2_cap: float) -> tuple[BulkModel, float]:

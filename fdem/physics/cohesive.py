@@ -170,6 +170,8 @@ class CohesiveModel(Term):
     c: np.ndarray
     local_facets: np.ndarray | None = None
     truncated: int = 0  # strengths truncated to the snap-back limit (fracture_energies)
+    global_index: np.ndarray | None = None  # an MPI rank's CIEs: their numbers in the whole model (distribute)
+    inputs: dict | None = None  # what the kernel was built from (distribute rebuilds it on a subset)
 
     name = "cohesive"
 
@@ -192,13 +194,32 @@ class CohesiveModel(Term):
 
     def columns(self, run, e: dict) -> dict:
         c = self.elements
-        n = max(self.n_cie, 1)
-        return {"Ed_J": e["Ed"], "Ef_J": e["Ef"], "Es_cie_J": self.energy()["stored"], "broken_cie": c.n_broken,
-                "broken_fraction": c.n_broken / n, "broken_area_m2": c.broken_area}
+        # an MPI rank's share, summed over the ranks (run.sum: itself on one process)
+        n_cie, n_broken, area, stored = run.sum(np.array([self.n_cie, c.n_broken, c.broken_area, self.energy()["stored"]], dtype=float))
+        return {"Ed_J": e["Ed"], "Ef_J": e["Ef"], "Es_cie_J": float(stored), "broken_cie": int(n_broken),
+                "broken_fraction": float(n_broken) / max(float(n_cie), 1.0), "broken_area_m2": float(area)}
+
+    def distribute(self, partition) -> "CohesiveModel":
+        """The CIEs of this rank's particles (their strengths those of the whole model): the
+        contact reads their removals through partition.cohesive."""
+        from dataclasses import replace
+
+        if self.inputs is None:
+            raise ConfigError("cohesive: this model was not built by build_cohesive; it cannot be split over MPI ranks")
+        keep = np.flatnonzero(partition.cell_owner[self.cells[:, 0]] == partition.rank)
+        i = self.inputs
+        elements = _kernels.cohesive.Elements(np.ascontiguousarray(i["cie_nodes"][keep]), i["X"], i["shared"],
+                                              ft=np.ascontiguousarray(self.ft[keep]), c=np.ascontiguousarray(self.c[keep]),
+                                              GIc=np.ascontiguousarray(i["GIc"][keep]), GIIc=np.ascontiguousarray(i["GIIc"][keep]))
+        local = replace(self, elements=elements, cells=np.ascontiguousarray(self.cells[keep]), ft=self.ft[keep], c=self.c[keep],
+                        local_facets=None if self.local_facets is None else self.local_facets[keep],
+                        global_index=keep.astype(np.int32), inputs=None)
+        partition.cohesive = local
+        return local
 
     def summary(self, run, rows: list[dict]) -> dict:
         last = rows[-1]
-        return {"n_cie": self.n_cie, "l_e_m": self.l_e, "kn_Pa_per_m": self.kn, "alpha": self.alpha,
+        return {"n_cie": int(run.sum(self.n_cie)), "l_e_m": self.l_e, "kn_Pa_per_m": self.kn, "alpha": self.alpha,
                 "broken_cie": int(last["broken_cie"]), "broken_fraction": last["broken_fraction"],
                 "broken_area_m2": last["broken_area_m2"], "Ed_J": last["Ed_J"], "Ef_J": last["Ef_J"],
                 "strengths_truncated": self.truncated}
@@ -274,7 +295,10 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
                     "the fracture energies, or lower the strengths")
         raise ConfigError(f"cohesive: {e}{hint}") from None
     return CohesiveModel(elements=elements, cells=np.ascontiguousarray(cie_cells, dtype=np.int32), l_e=float(l_e),
-                         kn=kn, ks=ks, alpha=float(params["alpha"]), ft=np.asarray(ft), c=c, truncated=truncated)
+                         kn=kn, ks=ks, alpha=float(params["alpha"]), ft=np.asarray(ft), c=c, truncated=truncated,
+                         inputs={"cie_nodes": np.ascontiguousarray(cie_nodes, dtype=np.int32), "X": np.ascontiguousarray(X, dtype=np.float64),
+                                 "shared": shared, "GIc": np.broadcast_to(np.asarray(GIc, dtype=float), (n,)).copy(),
+                                 "GIIc": np.broadcast_to(np.asarray(GIIc, dtype=float), (n,)).copy()})
 
 
 # A strength truncated to the snap-back limit sits this far below it (relative), so that the

@@ -119,8 +119,21 @@ class ContactModel(Term):
     def columns(self, run, e: dict) -> dict:
         st = self.driver.stats()
         te = self.energy()
-        return {"Ef_J": e["Ef"], "Es_contact_J": te["stored"], "Ef_contact_J": te["friction"], "W_platens_J": te["work"],
-                "contact_pairs": st["pairs"] + st["platen_pairs"], "contact_touching": st["touching"] + st["touching_platen"]}
+        # an MPI rank's share, summed over the ranks (the platens' work is booked by rank 0)
+        stored, friction, work, pairs, touching = run.sum(np.array(
+            [te["stored"], te["friction"], te["work"], st["pairs"] + st["platen_pairs"], st["touching"] + st["touching_platen"]], dtype=float))
+        return {"Ef_J": e["Ef"], "Es_contact_J": float(stored), "Ef_contact_J": float(friction), "W_platens_J": float(work),
+                "contact_pairs": int(pairs), "contact_touching": int(touching)}
+
+    def distribute(self, partition) -> "ContactModel":
+        """Told the partition: this rank computes the couples with an element of its own
+        particles, on ghost copies of the others near them (contact::Driver::set_partition)."""
+        coh = partition.cohesive
+        cie_global = coh.global_index if coh is not None and coh.global_index is not None else np.zeros(0, dtype=np.int32)
+        self.driver.set_partition(partition.kernel, partition.owner, np.ascontiguousarray(cie_global, dtype=np.int32))
+        if coh is not None and coh.n_cie:
+            self.driver.attach_cohesive(coh.elements)
+        return self
 
     def summary(self, run, rows: list[dict]) -> dict:
         st = self.driver.stats()

@@ -307,6 +307,7 @@ class Membrane(Term):
     kernel: object = None
 
     name = "membrane"
+    shared = True  # MPI ranks: every rank has the whole membrane
 
     @property
     def triangles(self) -> np.ndarray:
@@ -390,10 +391,24 @@ class MembraneContact(Term):
     buffer: float
     friction: float
     kernel: object = None
+    own_nodes: np.ndarray | None = None  # MPI ranks: the nodes of this rank's particles (distribute)
+    surface: np.ndarray | None = None  # (n, 3) the particle surface given last (all ranks' particles)
 
     name = "membrane_contact"
 
+    def distribute(self, partition) -> "MembraneContact":
+        """The membrane against this rank's particles; the forces on the membrane nodes summed
+        over the ranks (membrane::ParticleContact::set_partition)."""
+        self.own_nodes = partition.owned_nodes
+        self.kernel.set_partition(partition.kernel)
+        self.set_particle_surface(self.surface)
+        return self
+
     def set_particle_surface(self, triangles: np.ndarray) -> None:
+        self.surface = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
+        if self.own_nodes is not None:  # this rank's particles' faces only
+            triangles = np.asarray(triangles).reshape(-1, 3)
+            triangles = triangles[self.own_nodes[triangles].all(axis=1)]
         try:
             self.kernel.set_particle_surface(np.ascontiguousarray(triangles, dtype=np.int32))
         except ValueError as e:
@@ -402,9 +417,12 @@ class MembraneContact(Term):
     def columns(self, run, e: dict) -> dict:
         te = self.energy()
         st = self.kernel.stats()
-        return {"Es_membrane_contact_J": te["stored"], "Ef_membrane_contact_J": te["friction"],
-                "W_membrane_surface_J": te["work"], "membrane_contact_touching": int(self.kernel.touching),
-                "membrane_contact_gap_min_m": min(st["min_distance"], self.skin), "membrane_contact_crossed": st["crossed"]}
+        # an MPI rank's share (its particles' couples), summed over the ranks
+        stored, friction, work, touching, crossed = run.sum(np.array(
+            [te["stored"], te["friction"], te["work"], self.kernel.touching, st["crossed"]], dtype=float))
+        return {"Es_membrane_contact_J": float(stored), "Ef_membrane_contact_J": float(friction),
+                "W_membrane_surface_J": float(work), "membrane_contact_touching": int(touching),
+                "membrane_contact_gap_min_m": run.min(min(st["min_distance"], self.skin)), "membrane_contact_crossed": int(crossed)}
 
     def summary(self, run, rows: list[dict]) -> dict:
         st = self.kernel.stats()
@@ -437,4 +455,5 @@ def build_membrane_contact(membrane: Membrane, particle_triangles: np.ndarray, X
                                     np.ascontiguousarray(particle_triangles, dtype=np.int32))
     except ValueError as e:
         raise ConfigError(f"membrane contact: {e}") from None
-    return MembraneContact(kernel=kernel, penalty=K, skin=skin, buffer=buffer, friction=c["friction"])
+    return MembraneContact(kernel=kernel, penalty=K, skin=skin, buffer=buffer, friction=c["friction"],
+                           surface=np.ascontiguousarray(particle_triangles, dtype=np.int32))

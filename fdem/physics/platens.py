@@ -117,6 +117,10 @@ class Platens(Term):
 
     name = "platens"
 
+    def distribute(self, partition) -> "Platens":
+        """The platens live in the contact driver, which sums their forces over the ranks."""
+        return self
+
     def columns(self, run, e: dict) -> dict:
         row = {}
         for p in self.items:

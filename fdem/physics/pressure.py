@@ -49,6 +49,7 @@ class PressureLoad(Term):
     # The load is p x area_factor on the triangles: p on a surface area_factor times theirs (the
     # membrane's inner face, which the sample touches, when the triangles are its mid-surface).
     area_factor: float = 1.0
+    shared = True  # MPI ranks: it acts on the membrane, which every rank has
 
     def __post_init__(self):
         if not np.isfinite(self.pressure):

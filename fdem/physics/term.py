@@ -21,6 +21,9 @@ class Term:
     """
     name = "term"
     kernel = None
+    # MPI ranks (fdem.parallel): True for a term that every rank computes alike on shared nodes
+    # (the membrane, the pressure on it); its energies are then booked by rank 0 only
+    shared = False
 
     def omega2(self, mass: np.ndarray) -> float:
         """Bound of the squared highest frequency the term adds [1/s^2] (Weyl: the run adds
@@ -44,6 +47,16 @@ class Term:
     def describe(self) -> str:
         """A few words for the command's report ("" = nothing to say)."""
         return ""
+
+    def distribute(self, partition) -> "Term":
+        """This term on one MPI rank of a distributed run (fdem.parallel.Partition): the term that
+        computes this rank's share (often itself, told the partition). A term that cannot run
+        on several ranks says so."""
+        from fdem.errors import ConfigError
+
+        if self.shared:
+            return self
+        raise ConfigError(f"the {self.name} term does not run on several MPI ranks yet (docs/parallel.md)")
 
     def energy(self) -> dict:
         """The kernel's share of Eq. (17): work, stored, fracture, friction [J]."""

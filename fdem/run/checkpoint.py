@@ -34,10 +34,11 @@ def config_digest(config_text: str) -> str:
 
 @dataclass
 class Checkpoint:
-    solver: bytes
+    solver: bytes  # rank 0's archive (the only one of a one-process run)
     state: dict
     config_text: str
     path: Path
+    ranks: list = field(default_factory=list)  # every rank's archive, in rank order (MPI ranks: docs/parallel.md)
 
     def check_config(self, config_text: str) -> None:
         """One clear error when the run to resume has another configuration."""
@@ -48,26 +49,43 @@ class Checkpoint:
                               f"{'; '.join(diff)}); resume with the run's own config, or start a new run")
 
     def restore(self, run) -> None:
-        """Loads the solver state into a run built the same way (ConfigError if it is not)."""
+        """Loads the solver state into a run built the same way (ConfigError if it is not); on
+        MPI ranks each rank its own, on as many ranks as wrote it."""
+        part = getattr(run, "partition", None)
+        size, rank = (1, 0) if part is None else (part.size, part.rank)
+        archives = self.ranks or [self.solver]
+        if len(archives) != size:
+            raise ConfigError(f"checkpoint {self.path}: written by {len(archives)} MPI rank(s), resumed on {size}; "
+                              f"resume on {len(archives)}")
         try:
-            run.solver.load(self.solver)
+            run.solver.load(archives[rank])
         except ValueError as e:
             raise ConfigError(f"checkpoint {self.path}: {e}") from None
 
 
-def write(path, solver_state: bytes, state: dict, config_text: str) -> Path:
-    """Writes the checkpoint atomically (a reader never sees half a file)."""
+def write(path, solver_state: bytes, state: dict, config_text: str, comm=None) -> Path:
+    """Writes the checkpoint atomically (a reader never sees half a file). comm: the MPI ranks
+    of a distributed run (collective): rank 0 writes every rank's archive into the one file."""
     import h5py
 
+    archives = [solver_state] if comm is None or comm.Get_size() == 1 else comm.gather(solver_state, root=0)
     path = Path(path)
+    if comm is not None and comm.Get_rank() != 0:
+        comm.barrier()  # the file is complete when write returns, on every rank
+        return path
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs["format"] = FORMAT
         f.attrs["config"] = config_text
         f.attrs["config_sha256"] = config_digest(config_text)
-        f.create_dataset("solver", data=np.frombuffer(solver_state, dtype=np.uint8))
+        f.attrs["ranks"] = len(archives)
+        f.create_dataset("solver", data=np.frombuffer(archives[0], dtype=np.uint8))
+        for r, a in enumerate(archives[1:], start=1):
+            f.create_dataset(f"solver_rank{r}", data=np.frombuffer(a, dtype=np.uint8))
         f.attrs["state"] = json.dumps(state, allow_nan=True)
     os.replace(tmp, path)
+    if comm is not None and comm.Get_size() > 1:
+        comm.barrier()
     return path
 
 
@@ -82,11 +100,13 @@ def read(path) -> Checkpoint:
             if f.attrs.get("format") != FORMAT:
                 raise ConfigError(f"checkpoint {path}: not an fdem checkpoint (format {f.attrs.get('format')!r})")
             solver = bytes(np.asarray(f["solver"], dtype=np.uint8).tobytes())
+            n = int(f.attrs.get("ranks", 1))
+            ranks = [solver] + [bytes(np.asarray(f[f"solver_rank{r}"], dtype=np.uint8).tobytes()) for r in range(1, n)]
             state = json.loads(f.attrs["state"])
             config_text = str(f.attrs["config"])
     except (OSError, KeyError, ValueError) as e:
         raise ConfigError(f"checkpoint {path} is unreadable or incomplete ({type(e).__name__}: {e})") from None
-    return Checkpoint(solver=solver, state=state, config_text=config_text, path=path)
+    return Checkpoint(solver=solver, state=state, config_text=config_text, path=path, ranks=ranks)
 
 
 @dataclass

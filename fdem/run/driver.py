@@ -107,7 +107,8 @@ class Run:
     """
 
     def __init__(self, model: bulk_mod.BulkModel, terms: list, *, time: dict, damping: dict,
-                 gravity=(0.0, 0.0, 0.0), threads: int = 0, node_sets: NodeSets | None = None, name: str = "run"):
+                 gravity=(0.0, 0.0, 0.0), threads: int = 0, node_sets: NodeSets | None = None, name: str = "run",
+                 partition=None):
         self.name = name
         self.threads = set_threads(threads)
         self.model = model
@@ -117,6 +118,26 @@ class Run:
         time = {**TIME.defaults(), **time}  # a partial section takes the defaults for the rest
         self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:])
         self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"])
+        # MPI ranks (fdem.parallel): the time step above is the whole model's, the same on every
+        # rank; the solver then keeps this rank's cells, and every term its own share
+        self.partition = partition if partition is not None and partition.distributed else None
+        if self.partition is not None:
+            part = self.partition
+            part.cell_owner = part.owner[np.asarray(self.particles.particle_of_cell)]
+            cells = part.cell_owner == part.rank
+            part.owned_nodes, part.shared_nodes = bulk_mod.node_ownership(model, cells)
+            coh = next((t for t in self.terms if t.name == "cohesive"), None)
+            part.cie_cells = coh.cells if coh is not None else np.zeros((0, 2), np.int32)
+            part.n_cie = len(part.cie_cells)
+            self.terms = [model] + [t.distribute(part) for t in self.terms[1:]]
+            self.node_sets = next((t for t in self.terms if isinstance(t, NodeSets)), None)
+            self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:], cells=cells)
+            flags = np.where(part.owned_nodes, 1, np.where(part.shared_nodes, 2, 0)).astype(np.uint8)
+            self.solver.set_owned_nodes(flags, part.rank == 0)  # the shared nodes' energies: booked by rank 0
+            installed = [t for t in self.terms[1:] if t.kernel is not None]
+            for k, t in enumerate(installed):
+                if t.shared and part.rank != 0:
+                    self.solver.set_term_weight(k, 0.0)
         self.dt_stable = bulk_mod.critical_step(self.step_estimate.omega2, model.bulk_viscosity)
         dt_user = time["dt"]
         if dt_user > self.dt_stable:
@@ -139,9 +160,10 @@ class Run:
 
     # --- construction from a configuration -------------------------------------------------------
     @classmethod
-    def from_config(cls, cfg: dict, particles=None, name: str = "run") -> "Run":
+    def from_config(cls, cfg: dict, particles=None, name: str = "run", comm=None) -> "Run":
         """The generic run of a configuration: the mesh, the bulk (with cohesive elements if
-        cohesive.enabled), contact and platens (contact.enabled), node sets (boundary), gravity."""
+        cohesive.enabled), contact and platens (contact.enabled), node sets (boundary), gravity.
+        comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel)."""
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
         particles = particles if particles is not None else meshing.build_particles(cfg["mesh"])
         damping = cfg["damping"]
@@ -160,9 +182,14 @@ class Run:
                                                 phi_f_deg=cfg["cohesive"]["phi_f_deg"] if "cohesive" in cfg else 30.0)
             platens = contact.platens
         sets = NodeSets(model.layout.X, cfg.get("boundary", {}))
+        partition = None
+        if comm is not None and comm.Get_size() > 1:
+            from fdem.parallel.partition import Partition
+
+            partition = Partition.of(particles, comm)
         return cls(model, [cohesive, contact, platens], time=cfg["time"], damping=damping,
                    gravity=cfg.get("loading", {}).get("gravity", (0.0, 0.0, 0.0)), threads=cfg["run"]["threads"],
-                   node_sets=sets, name=name)
+                   node_sets=sets, name=name, partition=partition)
 
     def term(self, name: str):
         """The term of that name, or None."""
@@ -193,8 +220,48 @@ class Run:
         return ", ".join(parts)
 
     # --- state -----------------------------------------------------------------------------------
-    def history_row(self) -> dict:
+    def sum(self, value):
+        """The sum over the MPI ranks of a rank's share (a number or an array), in rank order;
+        the value itself in a one-process run."""
+        return value if self.partition is None else self.partition.sum(value)
+
+    def min(self, value: float) -> float:
+        """The smallest of the ranks' values (the value itself in a one-process run)."""
+        return value if self.partition is None else min(self.partition.comm.allgather(value))
+
+    def energies(self) -> dict:
+        """The solver's energies (Eq. 17), of the whole model (summed over the ranks)."""
         e = self.solver.energies()
+        if self.partition is None:
+            return e
+        keys = ("W", "Es", "Ek", "Edamp", "Ed", "Ef", "E0")
+        total = self.partition.sum(np.array([e[k] for k in keys], dtype=float))
+        return {**e, **{k: float(v) for k, v in zip(keys, total)}}
+
+    def positions(self) -> np.ndarray:
+        """The current node positions (n_nodes, 3) of the whole model (on every rank)."""
+        x = self.solver.x
+        return x if self.partition is None else self.partition.gather_rows(self.partition.owned_nodes, x)
+
+    def velocities(self) -> np.ndarray:
+        """The full-step node velocities (n_nodes, 3) of the whole model (on every rank)."""
+        v = self.solver.v
+        return v if self.partition is None else self.partition.gather_rows(self.partition.owned_nodes, v)
+
+    def broken_cie(self) -> np.ndarray:
+        """The removal flag of every CIE of the whole model (its numbering), on every rank."""
+        coh = self.cohesive
+        if coh is None:
+            return np.zeros(0, dtype=bool)
+        if self.partition is None:
+            return coh.broken
+        out = np.zeros(self.partition.n_cie, dtype=bool)
+        for idx, b in self.partition.comm.allgather((coh.global_index, coh.broken)):
+            out[idx] = b
+        return out
+
+    def history_row(self) -> dict:
+        e = self.energies()
         row = {"time_s": self.solver.time, "steps": self.solver.steps_done, "W_J": e["W"], "Es_J": e["Es"],
                "Ek_J": e["Ek"], "Edamp_J": e["Edamp"], "energy_residual": energy_residual(e)}
         for t in self.terms:
@@ -205,18 +272,20 @@ class Run:
         vals = [row[k] for k in ("W_J", "Es_J", "Ek_J")]
         if not all(math.isfinite(v) for v in vals):
             raise InstabilityError(f"energies became non-finite at t = {row['time_s']:.4e} s")
-        e = self.solver.energies()
+        e = self.energies()
         scale = abs(e["W"]) + abs(e["E0"])
         if e["Es"] + e["Ek"] > 10.0 * scale + 1e-300 and abs(row["energy_residual"]) > 1.0:
             raise InstabilityError(f"energy blow-up at t = {row['time_s']:.4e} s (E_s + E_k = {e['Es'] + e['Ek']:.3e} J "
                                    f"against {scale:.3e} J put in): the time step is above the stability limit")
 
     def cell_fields(self) -> dict:
+        """The terms' per-cell fields; on MPI ranks each term gives its own cells' values (zero
+        elsewhere) and they are added over the ranks."""
         out = {}
         for t in self.terms[1:]:
-            out.update(t.cell_fields(self))
+            out.update({k: self.sum(v) for k, v in t.cell_fields(self).items()})
         if self.cohesive is not None:
-            out["fragment"] = self.fragment_labels(self.cohesive.broken).astype(np.int32)
+            out["fragment"] = self.fragment_labels(self.broken_cie()).astype(np.int32)
         return out
 
     def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
@@ -226,6 +295,8 @@ class Run:
             self._joined = fragments.node_sharing_pairs(self.model.layout.cell_nodes)
         coh = self.cohesive
         cie_cells = coh.cells if coh is not None else np.zeros((0, 2), np.int32)
+        if self.partition is not None and coh is not None:
+            cie_cells = self.partition.cie_cells  # the whole model's, as `broken`
         pairs = np.concatenate([np.asarray(cie_cells, dtype=np.int64).reshape(-1, 2), self._joined])
         cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(self._joined), dtype=bool)])
         return fragments.fragment_labels(self.model.n_cells, pairs, cut)
@@ -251,7 +322,7 @@ class Run:
 
     def fields_action(self, every: int, series: output.FieldSeries, pvd) -> Every:
         def write(run):
-            series.write(run.solver.time, run.model.layout.X, run.solver.x, run.solver.v, run.cell_fields())
+            series.write(run.solver.time, run.model.layout.X, run.positions(), run.velocities(), run.cell_fields())
             pvd.write_text(series.pvd_text())
         return Every(every, write, "fields")
 
@@ -335,6 +406,12 @@ class Run:
 
         checkpoints: an fdem.run.checkpoint.Policy (None: no checkpoints); resume: a Checkpoint
         of this run (fdem.run.checkpoint.read) to continue from, bitwise as if never stopped."""
+        scratch = None
+        if self.partition is not None:  # MPI ranks: rank 0 writes the folder, the others a scratch copy
+            if self.partition.rank != 0:
+                import tempfile
+
+                scratch = out_dir = tempfile.mkdtemp(prefix=f"fdem-rank{self.partition.rank}-")
         folder = output.RunFolder(out_dir)
         (folder.path / "config.toml").write_text(config_text or "")
         try:
@@ -346,7 +423,13 @@ class Run:
         except RuntimeError as e:  # raised by the C++ loop: inverted element, NaN
             folder.fail(str(e))
             raise InstabilityError(str(e)) from None
-        folder.finish(summary)
+        finally:
+            if scratch is not None:
+                import shutil
+
+                shutil.rmtree(scratch, ignore_errors=True)
+        if scratch is None:
+            folder.finish(summary)
         return summary
 
     def _run(self, folder, stages, history_every, field_every, observers, progress, finalize, command, title,
@@ -387,23 +470,34 @@ class Run:
                     "frames": [list(f) for f in series.frames] if series else [],
                     "experiment": checkpoints.get_state()}
 
+        comm = self.partition.comm if self.partition is not None else None  # MPI ranks: rank 0 writes the file
+        lead = comm is None or comm.Get_rank() == 0
+        ckpt_path = checkpoints.path if checkpoints is not None else None
+
         def write(pos: dict, path) -> None:
-            ckpt.write(path, self.solver.save(), state(pos), checkpoints.config_text)
+            ckpt.write(path, self.solver.save(), state(pos), checkpoints.config_text, comm=comm)
             last_write[0] = wallclock.perf_counter()
+
+        def keep_stage_file(name: str) -> None:
+            if lead:
+                import shutil
+
+                shutil.copyfile(checkpoints.path, checkpoints.stage_file(name))
 
         last_actions, between = [], None
         if checkpoints is not None:
             def periodic(run):
                 if run._end_stage:
                     return  # the stage ends in this round: its checkpoint follows
-                if wallclock.perf_counter() - last_write[0] >= 60.0 * checkpoints.minutes:
-                    write({"stage": run.stage_index, "started_at": run.stage_started_at, "skip_round": True}, checkpoints.path)
+                due = wallclock.perf_counter() - last_write[0] >= 60.0 * checkpoints.minutes
+                if comm is not None:
+                    due = comm.bcast(due, root=0)  # rank 0's clock decides for all
+                if due:
+                    write({"stage": run.stage_index, "started_at": run.stage_started_at, "skip_round": True}, ckpt_path)
 
             def between(run, k):
-                write({"stage": k, "started_at": None, "skip_round": False}, checkpoints.path)
-                import shutil
-
-                shutil.copyfile(checkpoints.path, checkpoints.stage_file(stages[k - 1].name))
+                write({"stage": k, "started_at": None, "skip_round": False}, ckpt_path)
+                keep_stage_file(stages[k - 1].name)
 
             last_actions = [Every(history_every, periodic, "checkpoint", at_end=False)]
         try:
@@ -411,10 +505,8 @@ class Run:
         finally:
             history.close()
         if checkpoints is not None:  # the end state (a run can be extended from it)
-            write({"stage": len(stages), "started_at": None, "skip_round": False}, checkpoints.path)
-            import shutil
-
-            shutil.copyfile(checkpoints.path, checkpoints.stage_file(stages[-1].name))
+            write({"stage": len(stages), "started_at": None, "skip_round": False}, ckpt_path)
+            keep_stage_file(stages[-1].name)
         session = wallclock.perf_counter() - t0
         wall = wall_before + session  # the whole history's, earlier processes (resumed from) included
         command = command or self.name
@@ -434,6 +526,7 @@ class Run:
             "time_s": self.solver.time,
             "wall_s": wall,
             "threads": self.threads,
+            "ranks": 1 if self.partition is None else self.partition.size,
             "W_J": last["W_J"], "Es_J": last["Es_J"], "Ek_J": last["Ek_J"], "Edamp_J": last["Edamp_J"],
             "energy_residual": last["energy_residual"],
             "energy_residual_max": residual_max(history.rows),

@@ -96,6 +96,16 @@ class NodeSets(Term):
             raise ConfigError("boundary sets overlap: a degree of freedom is prescribed twice")
         solver.set_prescribed(d, v)
 
+    def distribute(self, partition) -> "NodeSets":
+        """The sets' nodes of this rank (each rank prescribes the nodes it advances)."""
+        import copy
+
+        out = copy.copy(self)
+        mine = partition.owned_nodes | partition.shared_nodes
+        out.sets = [NodeSet(s.name, s.nodes[mine[s.nodes]], s.components, s.velocity, s.until) for s in self.sets]
+        out.active = []
+        return out
+
     def release_times(self) -> list[float]:
         return sorted({s.until for s in self.sets if math.isfinite(s.until)})
 

@@ -12,6 +12,9 @@
 // Errors: Params::validate and set-up throw std::invalid_argument naming the problem.
 // Threads: every pair writes its own slots, the couples in contact add them to their nodes in
 // slot order (serially), energies are summed in pair order: bitwise the same for any thread count.
+// MPI ranks (set_partition, docs/parallel.md): each rank computes the couples with an element of
+// its own particles, on ghost copies of the other ranks' elements near them (parallel::NodeHalo);
+// update() is then collective.
 // Doc: docs/contact.md.
 #pragma once
 
@@ -32,6 +35,7 @@
 
 #include "fdem/contact/broad_phase.hpp"
 #include "fdem/cohesive/elements.hpp"
+#include "fdem/core/exact_sum.hpp"
 #include "fdem/core/node_force_scatter.hpp"
 #include "fdem/core/slot_gather.hpp"
 #include "fdem/core/term.hpp"
@@ -39,6 +43,8 @@
 #include "fdem/contact/potential.hpp"
 #include "fdem/contact/topology.hpp"
 #include "fdem/contact/friction.hpp"
+#include "fdem/parallel/communicator.hpp"
+#include "fdem/parallel/halo.hpp"
 
 namespace fdem {
 namespace contact {
@@ -118,6 +124,49 @@ class Driver : public core::ForceTerm {
     stats.active = topo.active.size();
   }
 
+  /// Distributes the contact over the ranks of c (docs/parallel.md): particle_owner[p] = the
+  /// rank of particle p (n_particles of them), cie_global[k] = the topology CIE of this rank's
+  /// cohesive CIE k (its own particles' CIEs, increasing; attach_cohesive then takes those).
+  /// Every rank keeps the whole topology; it computes the couples with an element of its own
+  /// and books their energies once (the couple's first element's rank). From then on update()
+  /// is collective. A one-rank communicator changes nothing.
+  void set_partition(const parallel::Communicator& c, const std::int32_t* particle_owner, std::ptrdiff_t n_particles,
+                     const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
+    if (c.serial()) return;
+    std::int32_t pmax = -1;
+    for (std::int32_t p : topo.particle) pmax = std::max(pmax, p);
+    if (n_particles <= pmax) throw std::invalid_argument("contact: the partition has " + std::to_string(n_particles) + " particles, the topology " + std::to_string(pmax + 1));
+    for (std::ptrdiff_t p = 0; p < n_particles; ++p)
+      if (particle_owner[p] < 0 || particle_owner[p] >= c.size()) throw std::invalid_argument("contact: particle " + std::to_string(p) + " has no rank of the communicator");
+    comm_ = c;
+    distributed_ = true;
+    elem_owner_.resize(static_cast<std::size_t>(topo.n_elems));
+    for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
+      elem_owner_[static_cast<std::size_t>(e)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cell_of(static_cast<std::int32_t>(e)))]];
+    // the nodes of each rank's elements (increasing): what a full refresh sends
+    rank_nodes_.assign(static_cast<std::size_t>(c.size()), {});
+    std::vector<std::int32_t> node_rank(static_cast<std::size_t>(topo.n_nodes), -1);
+    for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
+      for (int k = 0; k < 4; ++k) node_rank[static_cast<std::size_t>(topo.elem_nodes[static_cast<std::size_t>(4 * e + k)])] = elem_owner_[static_cast<std::size_t>(e)];
+    for (std::ptrdiff_t n = 0; n < topo.n_nodes; ++n)
+      if (node_rank[static_cast<std::size_t>(n)] >= 0) rank_nodes_[static_cast<std::size_t>(node_rank[static_cast<std::size_t>(n)])].push_back(static_cast<std::int32_t>(n));
+    cie_owner_.resize(static_cast<std::size_t>(topo.n_cie));
+    for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k)
+      cie_owner_[static_cast<std::size_t>(k)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cie_cells[static_cast<std::size_t>(2 * k)])]];
+    cie_global_.assign(cie_global, cie_global + n_cie_local);
+    for (std::size_t k = 0; k < cie_global_.size(); ++k)
+      if (cie_global_[k] < 0 || cie_global_[k] >= topo.n_cie || cie_owner_[static_cast<std::size_t>(cie_global_[k])] != c.rank() || (k > 0 && cie_global_[k] <= cie_global_[k - 1]))
+        throw std::invalid_argument("contact: cie_global must list this rank's CIEs of the topology, increasing");
+    removed_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
+    softened_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
+    xc_.assign(x_ref_.begin(), x_ref_.end());
+    vc_.assign(x_ref_.size(), 0.0);
+    dirty_ = true;
+  }
+  bool distributed() const { return distributed_; }
+  int rank() const { return comm_.rank(); }
+  std::size_t n_ghost_nodes() const { return halo_.n_ghost(); }
+
   /// Adds a platen (plane through point with the normal into the allowed side, penalty k
   /// [Pa/m]); it starts fixed (set_platen_path to move it). Returns its index.
   std::size_t add_platen(const Eigen::Vector3d& point, const Eigen::Vector3d& normal, double k) {
@@ -161,7 +210,18 @@ class Driver : public core::ForceTerm {
       du_platen_[k] = platens[k].has_prev ? Eigen::Vector3d(u_now_[k] - platens[k].u) : Eigen::Vector3d::Zero();
       search = search || (u_now_[k] - platens[k].u_build).norm() > 0.5 * params.buffer;
     }
-    if (!search) {
+    if (distributed_) {
+      // one decision for all ranks: any rank's reason, the largest move of any rank's nodes
+      x = own_view(x, v);
+      v = vc_.data();
+      double d[2] = {search ? 1.0 : 0.0, bp_.max_displacement(x)};
+      d[0] = comm_.max(d[0]);
+      d[1] = comm_.max(d[1]);
+      moved_ = d[1];
+      search = d[0] > 0.0 || moved_ > 0.5 * params.buffer;
+      if (search) refresh_remote(removed, n_removed, softened);
+      else halo_.exchange(comm_, xc_.data(), vc_.data());
+    } else if (!search) {
       moved_ = bp_.max_displacement(x);  // +inf before the first search
       search = moved_ > 0.5 * params.buffer;
     }
@@ -178,12 +238,16 @@ class Driver : public core::ForceTerm {
     // Platens: resultants (serial, fixed order) and their work.
     for (std::size_t k = 0; k < np; ++k) {
       Platen& P = platens[k];
-      Eigen::Vector3d F = Eigen::Vector3d::Zero();
-      double N = 0.0;
+      // exact sums (core/exact_sum.hpp): on MPI ranks every rank's elements press on the platen,
+      // and 1 and N ranks give the same force (a servo moves the platen by it)
+      core::ExactSum S[4];
       for (std::size_t r = pp_begin_[k]; r < pp_begin_[k + 1]; ++r) {
-        F += Eigen::Map<const Eigen::Vector3d>(&p_res_[3 * r]);
-        N += p_normal_[r];
+        for (int d = 0; d < 3; ++d) S[d].add(p_res_[3 * r + static_cast<std::size_t>(d)]);
+        S[3].add(p_normal_[r]);
       }
+      if (distributed_) comm_.sum_exact(S, 4);
+      const Eigen::Vector3d F(S[0].value(), S[1].value(), S[2].value());
+      const double N = S[3].value();
       if (P.has_prev) P.work += 0.5 * (P.force + F).dot(u_now_[k] - P.u);
       P.force = F;
       P.normal_force = N;
@@ -191,11 +255,11 @@ class Driver : public core::ForceTerm {
       P.has_prev = true;
     }
     const std::ptrdiff_t nq = static_cast<std::ptrdiff_t>(q_energy_.size());
-    e_friction_ += sum(q_diss_.data(), nq);
-    e_penalty_ = sum(q_energy_.data(), nq);
-    e_spring_ = sum(q_spring_.data(), nq);
+    e_friction_ += booked_sum(q_diss_.data(), nq);
+    e_penalty_ = booked_sum(q_energy_.data(), nq);
+    e_spring_ = booked_sum(q_spring_.data(), nq);
     std::size_t touch = 0, touch_p = 0;
-    for (std::size_t q = 0; q < pairs_.size(); ++q) touch += q_touch_[q];
+    for (std::size_t q = 0; q < pairs_.size(); ++q) touch += q_touch_[q] & booked(q);
     for (std::size_t q = pairs_.size(); q < q_touch_.size(); ++q) touch_p += q_touch_[q];
     stats.touching = touch;
     stats.touching_platen = touch_p;
@@ -218,14 +282,23 @@ class Driver : public core::ForceTerm {
   // --- The force-term protocol (core/term.hpp) ----------------------------------------------
   /// The cohesive elements whose removals free faces (the CIEs of the topology, in its order).
   void attach_cohesive(std::shared_ptr<const cohesive::Elements> c) {
-    if (c && (c->n_cie != topo.n_cie || c->n_nodes != topo.n_nodes))
-      throw std::invalid_argument("contact: built for " + std::to_string(topo.n_cie) + " CIEs on " + std::to_string(topo.n_nodes) + " nodes, given " +
+    const std::ptrdiff_t expect = distributed_ ? static_cast<std::ptrdiff_t>(cie_global_.size()) : topo.n_cie;
+    if (c && (c->n_cie != expect || c->n_nodes != topo.n_nodes))
+      throw std::invalid_argument("contact: built for " + std::to_string(expect) + " CIEs on " + std::to_string(topo.n_nodes) + " nodes, given " +
                                   std::to_string(c->n_cie) + " CIEs on " + std::to_string(c->n_nodes));
     cie_ = std::move(c);
   }
   const char* name() const override { return "contact"; }
   std::ptrdiff_t term_nodes() const override { return topo.n_nodes; }
   void compute(const core::StepState& s) override {
+    if (distributed_ && topo.n_cie > 0) {  // this rank's CIEs into the topology's numbering
+      for (std::size_t k = 0; k < cie_global_.size(); ++k) {
+        removed_all_[static_cast<std::size_t>(cie_global_[k])] = cie_ ? cie_->broken[k] : 0;
+        softened_all_[static_cast<std::size_t>(cie_global_[k])] = cie_ ? cie_->softened[k] : 0;
+      }
+      update(s.x, s.v_half, s.dt, s.t, removed_all_.data(), topo.n_cie, softened_all_.data());
+      return;
+    }
     const bool coh = cie_ && cie_->n_cie > 0;
     update(s.x, s.v_half, s.dt, s.t, coh ? cie_->broken.data() : nullptr, coh ? cie_->n_cie : 0, coh ? cie_->softened.data() : nullptr);
   }
@@ -261,6 +334,13 @@ class Driver : public core::ForceTerm {
     }
     for (double v : {e_friction_, e_penalty_, e_spring_}) a.put(v);
     a.put(stats);
+    a.tag("ranks", comm_.size());
+    if (distributed_) {
+      a.put(xc_);
+      a.put(vc_);
+      a.put(removed_all_);
+      a.put(softened_all_);
+    }
   }
   void load(core::Archive& a) override {
     a.expect("contact", topo.n_elems);
@@ -295,6 +375,14 @@ class Driver : public core::ForceTerm {
     }
     for (double* v : {&e_friction_, &e_penalty_, &e_spring_}) a.get(*v);
     a.get(stats);
+    a.expect("ranks", comm_.size());
+    if (distributed_) {
+      a.get(xc_);
+      a.get(vc_);
+      a.get(removed_all_);
+      a.get(softened_all_);
+      build_halo();  // collective: every rank loads its own checkpoint
+    }
     build_dense_gather();  // derived from the candidate pairs and the slots
     scatter_forces();
   }
@@ -304,7 +392,7 @@ class Driver : public core::ForceTerm {
   double platen_work() const {
     double w = 0.0;
     for (const Platen& p : platens) w += p.work;
-    return w;
+    return comm_.rank() == 0 ? w : 0.0;  // the platens are the same on every rank: booked once
   }
   /// Zeroes the platens' work (the solver's initialise(): W counts from there).
   void reset_work() {
@@ -464,14 +552,133 @@ class Driver : public core::ForceTerm {
     return u;
   }
 
+  // --- Distribution (set_partition) ------------------------------------------------------------
+  parallel::Communicator comm_;  // one rank unless set_partition
+  bool distributed_ = false;
+  std::vector<std::int32_t> elem_owner_;               // [elem] rank
+  std::vector<std::vector<std::int32_t>> rank_nodes_;  // [rank] nodes of its elements, increasing
+  std::vector<std::int32_t> cie_owner_, cie_global_;   // [cie] rank; [this rank's CIE] topology CIE
+  std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
+  std::vector<double> xc_, vc_;  // [node][3] this rank's view: its nodes and the ghosts current
+  parallel::NodeHalo halo_;
+
+  bool owned(std::int32_t e) const { return !distributed_ || elem_owner_[static_cast<std::size_t>(e)] == comm_.rank(); }
+  // Couple q's energies are booked by one rank: a tet pair's by its first element's rank.
+  std::uint8_t booked(std::size_t q) const { return q >= pairs_.size() || owned(pairs_[q].i) ? 1 : 0; }
+  double booked_sum(const double* a, std::ptrdiff_t n) const {
+    if (!distributed_) return sum(a, n);
+    double s = 0.0;
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+      if (booked(static_cast<std::size_t>(i))) s += a[i];
+    return s;
+  }
+  // This rank's nodes from the solver's state into its view (ghosts stay as received).
+  const double* own_view(const double* x, const double* v) {
+    for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(comm_.rank())])
+      for (int d = 0; d < 3; ++d) {
+        const std::size_t i = 3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d);
+        xc_[i] = x[i];
+        vc_[i] = v[i];
+      }
+    return xc_.data();
+  }
+  // Before a search: every rank's element nodes (x, v) and CIE flags from their owners.
+  void refresh_remote(const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
+    const int me = comm_.rank();
+    std::vector<double> mine;
+    mine.reserve(6 * rank_nodes_[static_cast<std::size_t>(me)].size());
+    for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(me)]) {
+      for (int d = 0; d < 3; ++d) mine.push_back(xc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+      for (int d = 0; d < 3; ++d) mine.push_back(vc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+    }
+    const std::vector<double> all = comm_.allgatherv(mine);
+    std::size_t o = 0;
+    for (int r = 0; r < comm_.size(); ++r)
+      for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(r)]) {
+        if (r != me)
+          for (int d = 0; d < 3; ++d) {
+            xc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + static_cast<std::size_t>(d)];
+            vc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + 3 + static_cast<std::size_t>(d)];
+          }
+        o += 6;
+      }
+    if (topo.n_cie == 0) return;
+    std::vector<std::uint8_t> flags;  // this rank's CIEs: bit 0 removed, bit 1 softened
+    for (std::int32_t g : cie_global_)
+      flags.push_back(static_cast<std::uint8_t>((removed[g] ? 1 : 0) | (softened && softened[g] ? 2 : 0)));
+    std::vector<int> counts;
+    const std::vector<std::uint8_t> fa = comm_.allgatherv(flags, &counts);
+    std::vector<std::size_t> next(static_cast<std::size_t>(comm_.size()), 0);
+    for (int r = 1; r < comm_.size(); ++r) next[static_cast<std::size_t>(r)] = next[static_cast<std::size_t>(r) - 1] + static_cast<std::size_t>(counts[static_cast<std::size_t>(r) - 1]);
+    for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k) {  // each rank's CIEs arrive in increasing order
+      const std::uint8_t f = fa[next[static_cast<std::size_t>(cie_owner_[static_cast<std::size_t>(k)])]++];
+      removed_all_[static_cast<std::size_t>(k)] = f & 1;
+      softened_all_[static_cast<std::size_t>(k)] = (f >> 1) & 1;
+    }
+    topo.sync_removed(removed_all_.data(), n_removed);
+    if (softened) topo.sync_softened(softened_all_.data(), n_removed);
+  }
+  // After a search: the ghost nodes this rank reads, from their owners, every step.
+  void build_halo() {
+    std::vector<std::vector<std::int32_t>> need(static_cast<std::size_t>(comm_.size()));
+    for (const CandidatePair& p : pairs_)
+      for (std::int32_t e : {p.i, p.j})
+        if (!owned(e))
+          for (int k = 0; k < 4; ++k) need[static_cast<std::size_t>(elem_owner_[static_cast<std::size_t>(e)])].push_back(topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)]);
+    for (auto& n : need) {
+      std::sort(n.begin(), n.end());
+      n.erase(std::unique(n.begin(), n.end()), n.end());
+    }
+    halo_.build(comm_, need);
+  }
+  // The elements a search on this rank looks at: its own, and the others' whose box comes within
+  // the buffer of the box of its own (no couple of its own can involve any other).
+  std::vector<std::int32_t> search_elements(const double* x) const {
+    if (!distributed_) return topo.active;
+    double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+    double hi[3] = {-lo[0], -lo[0], -lo[0]};
+    auto box = [&](std::int32_t e, double* a, double* b) {
+      const Mat34 y = gather(x, e);
+      for (int d = 0; d < 3; ++d) {
+        a[d] = y.row(d).minCoeff();
+        b[d] = y.row(d).maxCoeff();
+      }
+    };
+    for (std::int32_t e : topo.active)
+      if (owned(e)) {
+        double a[3], b[3];
+        box(e, a, b);
+        for (int d = 0; d < 3; ++d) {
+          lo[d] = std::min(lo[d], a[d]);
+          hi[d] = std::max(hi[d], b[d]);
+        }
+      }
+    std::vector<std::int32_t> keep;
+    for (std::int32_t e : topo.active) {
+      if (owned(e)) {
+        keep.push_back(e);
+        continue;
+      }
+      double a[3], b[3];
+      box(e, a, b);
+      bool near = true;
+      for (int d = 0; d < 3; ++d) near = near && a[d] <= hi[d] + params.buffer && b[d] >= lo[d] - params.buffer;
+      if (near) keep.push_back(e);
+    }
+    return keep;
+  }
+
   void rebuild(const double* x) {
     ++stats.searches;
     // Tet-tet candidates, friction carried by pair key.
     old_pairs_.swap(pairs_);
     old_fric_.swap(fric_);
     const ElementExclusion ex{&topo};
+    const std::vector<std::int32_t> look = search_elements(x);
     pairs_ = bp_.build(x, static_cast<std::size_t>(topo.n_nodes), topo.elem_nodes.data(), 4, static_cast<std::size_t>(topo.n_elems),
-                       topo.active.data(), topo.active.size(), ex);
+                       look.data(), look.size(), ex);
+    if (distributed_)  // the couples of this rank: an element of its own
+      pairs_.erase(std::remove_if(pairs_.begin(), pairs_.end(), [&](const CandidatePair& p) { return !owned(p.i) && !owned(p.j); }), pairs_.end());
     keep_near_pairs(x);
     match_pairs(old_pairs_, pairs_, match_);
     fric_.assign(pairs_.size(), FrictionState{});
@@ -482,7 +689,10 @@ class Driver : public core::ForceTerm {
         used_[static_cast<std::size_t>(match_[q])] = 1;
       }
     for (std::size_t o = 0; o < old_pairs_.size(); ++o)
-      if (!used_[o] && old_fric_[o].spring.squaredNorm() > 0.0) e_friction_ += release_friction(old_fric_[o], kt_pair(old_pairs_[o]));
+      if (!used_[o] && old_fric_[o].spring.squaredNorm() > 0.0) {
+        const double r = release_friction(old_fric_[o], kt_pair(old_pairs_[o]));
+        if (owned(old_pairs_[o].i)) e_friction_ += r;
+      }
     // Tet-platen candidates: a node closer than the buffer, among ALL contact elements (not only
     // those on a free face). Then U = k int d dV is the integral over the penetrated part of the
     // whole body and stays continuous when a crack exposes elements next to a loaded contact zone
@@ -496,6 +706,7 @@ class Driver : public core::ForceTerm {
       const Platen& P = platens[k];
       const Eigen::Vector3d p = P.point(u_now_[k]);
       for (std::int32_t e = 0; e < static_cast<std::int32_t>(topo.n_elems); ++e) {
+        if (!owned(e)) continue;
         double dmin = std::numeric_limits<double>::infinity();
         const std::int32_t* en = &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
         for (int a = 0; a < 4; ++a) dmin = std::min(dmin, (Eigen::Map<const Eigen::Vector3d>(x + 3 * static_cast<std::size_t>(en[a])) - p).dot(P.normal));
@@ -532,9 +743,14 @@ class Driver : public core::ForceTerm {
     p_res_.assign(3 * n_pp, 0.0);
     p_normal_.assign(n_pp, 0.0);
     stats.pairs = n_tt;
+    if (distributed_) {  // each couple counted by the rank that books it
+      stats.pairs = 0;
+      for (std::size_t q = 0; q < n_tt; ++q) stats.pairs += booked(q);
+    }
     stats.platen_pairs = n_pp;
     stats.active = topo.active.size();
     dirty_ = false;
+    if (distributed_) build_halo();
   }
 
   // Separation bounds. Until the next search no node moves more than buffer/2 (moved_ is the

@@ -109,6 +109,7 @@
 #include "fdem/core/node_force_scatter.hpp"
 #include "fdem/core/term.hpp"
 #include "fdem/membrane/law.hpp"
+#include "fdem/parallel/communicator.hpp"
 
 namespace fdem::membrane {
 
@@ -324,6 +325,17 @@ class ParticleContact : public core::ForceTerm {
     stats_.membrane_nodes = mnode_.size();
     stats_.membrane_triangles = static_cast<std::size_t>(n_mtri);
     stats_.membrane_edges = u.size();
+  }
+
+  /// MPI ranks (docs/parallel.md): every rank has the whole membrane and the surface of its own
+  /// particles (set_particle_surface); the contact forces on the membrane nodes are then summed
+  /// over the ranks in rank order at every step, so that every rank moves the membrane alike.
+  /// compute() is collective from then on.
+  void set_partition(const parallel::Communicator& c) {
+    if (c.serial()) return;
+    comm_ = c;
+    distributed_ = true;
+    build_dense();
   }
 
   /// Replaces the particle surface by the triangles tri [n_tri][3] (outward; exterior faces and
@@ -1160,7 +1172,10 @@ class ParticleContact : public core::ForceTerm {
     scatter_forces();
   }
 
+  // The membrane nodes' forces are summed exactly (core/exact_sum.hpp), and over the ranks on MPI
+  // ranks: every rank's particles push on them, and 1 and N ranks give the same bits.
   void build_dense() {
+    scatter_.set_exact_nodes(mnode_, n_nodes_);
     scatter_.build(n_nodes_, slot_node_.size(), [&](std::size_t s) { return slot_node_[s]; });
   }
   void scatter_forces() {  // in slot order (core/node_force_scatter.hpp)
@@ -1169,7 +1184,11 @@ class ParticleContact : public core::ForceTerm {
     for (std::size_t q = 0; q < nq; ++q)
       if (q_touch_[q])  // the other couples' slots are zero (no_contact)
         for (std::size_t s = 4 * q; s < 4 * q + 4; ++s) scatter_.add(slot_node_[s], &slot_force_[3 * s]);
+    if (distributed_) comm_.sum_exact(scatter_.exact().data(), static_cast<int>(scatter_.exact().size()));
+    scatter_.finish_exact();
   }
+  parallel::Communicator comm_;  // one rank unless set_partition
+  bool distributed_ = false;
 };
 
 }  // namespace fdem::membrane

@@ -96,6 +96,38 @@ class ExplicitSolver {
   bool fused() const { return fused_; }
   const std::vector<std::ptrdiff_t>& free_nodes() const { return free_nodes_; }
 
+  // MPI ranks (docs/parallel.md): which nodes this rank advances. 1 = its own (its particles'),
+  // 2 = shared (advanced alike by every rank: a membrane), 0 = another rank's (neither moved nor
+  // counted here; the bulk blocks hold this rank's cells only). The energies of the shared nodes
+  // (E_k, load and support work) are booked by one rank (book_shared), so that the sums over the
+  // ranks count them once. Before initialise().
+  void set_owned_nodes(const std::uint8_t* owned, bool book_shared) {
+    owned_.assign(owned, owned + n_nodes());
+    for (std::uint8_t o : owned_)
+      if (o > 2) throw std::invalid_argument("solver: owned node flags are 0 (another rank's), 1 (own) or 2 (shared)");
+    book_shared_ = book_shared;
+    std::vector<std::ptrdiff_t> keep;
+    for (std::ptrdiff_t n : free_nodes_)
+      if (owned_[static_cast<std::size_t>(n)]) keep.push_back(n);
+    free_nodes_.swap(keep);
+    free_dissipation_.assign(free_nodes_.size(), 0.0);
+  }
+  /// Term k's energies count with this weight in energies() (0 on all ranks but one for a term
+  /// every rank computes alike). Default 1.
+  void set_term_weight(std::size_t k, double w) {
+    if (k >= terms.size()) throw std::invalid_argument("solver: no term " + std::to_string(k));
+    term_weight_.resize(terms.size(), 1.0);
+    term_weight_[k] = w;
+  }
+  bool owns(std::ptrdiff_t n) const { return owned_.empty() || owned_[static_cast<std::size_t>(n)]; }
+  /// Node n's energies are booked here.
+  bool books(std::ptrdiff_t n) const {
+    if (owned_.empty()) return true;
+    const std::uint8_t o = owned_[static_cast<std::size_t>(n)];
+    return o == 1 || (o == 2 && book_shared_);
+  }
+  double term_weight(std::size_t k) const { return k < term_weight_.size() ? term_weight_[k] : 1.0; }
+
   // Installs a force term (before initialise()); its forces join from the next evaluation.
   void add_term(std::shared_ptr<core::ForceTerm> t) {
     if (!t) throw std::invalid_argument("solver: empty term");
@@ -160,7 +192,7 @@ class ExplicitSolver {
       const std::int64_t d = pdofs[k];
       if (d < 0 || d >= n_dofs()) throw std::invalid_argument("prescribed dof " + std::to_string(d) + " out of range");
       if (!std::isfinite(pvel[k])) throw std::invalid_argument("prescribed velocity of dof " + std::to_string(d) + " is not finite");
-      impulse_work += 0.5 * mass[d / 3] * (pvel[k] * pvel[k] - v[d] * v[d]);
+      if (books(d / 3)) impulse_work += 0.5 * mass[d / 3] * (pvel[k] * pvel[k] - v[d] * v[d]);
       v[d] = pvel[k];
       fixed[d] = 1;
       v_fixed[d] = pvel[k];
@@ -181,9 +213,9 @@ class ExplicitSolver {
     const std::vector<double> v = velocity();
     set_full_step_velocity(v);
     initial_energy = kinetic_energy() + bulk_strain_energy();
-    for (const auto& t : terms) {
-      const core::TermEnergy e = t->energy();
-      initial_energy += e.stored + e.fracture + e.friction;
+    for (std::size_t k = 0; k < terms.size(); ++k) {
+      const core::TermEnergy e = terms[k]->energy();
+      initial_energy += term_weight(k) * (e.stored + e.fracture + e.friction);
     }
     for (const auto& t : terms) t->begin(step_state());
     impulse_work = reaction_work = banked_load_work = damping_dissipation = 0.0;
@@ -220,7 +252,8 @@ class ExplicitSolver {
       // and the first half R_n v dt/2 of the one that opens.
       update_reactions();
       double w = 0.0;
-      for (std::size_t k = 0; k < pdofs.size(); ++k) w += 0.5 * dt * reaction[k] * pvel[k];
+      for (std::size_t k = 0; k < pdofs.size(); ++k)
+        if (books(pdofs[k] / 3)) w += 0.5 * dt * reaction[k] * pvel[k];
       reaction_work += interval_open ? 2.0 * w : w;
       interval_open = true;
       forces_current = false;
@@ -236,7 +269,7 @@ class ExplicitSolver {
     const std::vector<double> v = velocity();
     const std::ptrdiff_t n = n_nodes();
 #pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t i = 0; i < n; ++i) work_buffer[i] = 0.5 * mass[i] * (v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]);
+    for (std::ptrdiff_t i = 0; i < n; ++i) work_buffer[i] = books(i) ? 0.5 * mass[i] * (v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]) : 0.0;
     return core::deterministic_sum(work_buffer.data(), n);
   }
 
@@ -251,12 +284,13 @@ class ExplicitSolver {
     sync();
     e.work = load_work() + reaction_work + impulse_work + open_interval_work();
     e.strain = bulk_strain_energy();
-    for (const auto& t : terms) {
-      const core::TermEnergy te = t->energy();
-      e.strain += te.stored;
-      e.fracture += te.fracture;
-      e.friction += te.friction;
-      e.work += te.work;
+    for (std::size_t k = 0; k < terms.size(); ++k) {
+      const core::TermEnergy te = terms[k]->energy();
+      const double w = term_weight(k);  // 1, or 0/1 for a term every rank computes alike
+      e.strain += w * te.stored;
+      e.fracture += w * te.fracture;
+      e.friction += w * te.friction;
+      e.work += w * te.work;
       e.terms.push_back(te);
     }
     e.kinetic = kinetic_energy();
@@ -267,7 +301,8 @@ class ExplicitSolver {
 
   double load_work() const {
     double w = banked_load_work;
-    for (std::ptrdiff_t d = 0; d < n_dofs(); ++d) w += f_load[d] * (x[d] - x_ref_load[d]);
+    for (std::ptrdiff_t d = 0; d < n_dofs(); ++d)
+      if (books(d / 3)) w += f_load[d] * (x[d] - x_ref_load[d]);
     return w;
   }
 
@@ -328,6 +363,9 @@ class ExplicitSolver {
  private:
   bool fused_ = false;
   std::vector<std::ptrdiff_t> free_nodes_;  // nodes of no bulk cell (swept after the blocks)
+  std::vector<std::uint8_t> owned_;         // [node] 0 another rank's, 1 own, 2 shared (empty: all own)
+  bool book_shared_ = true;                 // this rank books the shared nodes' energies
+  std::vector<double> term_weight_;         // [term] weight of its energies (empty: all 1)
   std::vector<double> free_dissipation_;    // [free node] mass-damping dissipation of the step
   std::vector<core::GatherView> views_, sweep_views_;  // the terms' forces (all / on bulk nodes)
   std::vector<double> x_ref_load, work_buffer;
@@ -490,7 +528,7 @@ class ExplicitSolver {
         v_half[d] = vn;
         x[d] += dt * vn;
       }
-      free_dissipation_[static_cast<std::size_t>(j)] = dt * diss;
+      free_dissipation_[static_cast<std::size_t>(j)] = books(n) ? dt * diss : 0.0;  // a shared node's: booked once
     }
   }
 
@@ -500,6 +538,10 @@ class ExplicitSolver {
     const double c = mass_damping;
 #pragma omp parallel for schedule(static)
     for (std::ptrdiff_t n = 0; n < nn; ++n) {
+      if (!owns(n)) {  // another rank's node
+        work_buffer[n] = 0.0;
+        continue;
+      }
       const double im = inv_mass[n];
       double diss = 0.0;
       for (int i = 0; i < 3; ++i) {
@@ -510,7 +552,7 @@ class ExplicitSolver {
         v_half[d] = vn;
         x[d] += dt * vn;
       }
-      work_buffer[n] = dt * diss;  // mass-damping dissipation of this node
+      work_buffer[n] = books(n) ? dt * diss : 0.0;  // mass-damping dissipation of this node (a shared node's: booked once)
     }
   }
 
@@ -530,7 +572,8 @@ class ExplicitSolver {
   double open_interval_work() const {
     if (!interval_open) return 0.0;
     double w = 0.0;
-    for (std::size_t k = 0; k < pdofs.size(); ++k) w += 0.5 * dt * reaction[k] * pvel[k];
+    for (std::size_t k = 0; k < pdofs.size(); ++k)
+      if (books(pdofs[k] / 3)) w += 0.5 * dt * reaction[k] * pvel[k];
     return w;
   }
 

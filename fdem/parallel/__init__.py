@@ -1,0 +1,1 @@
+"""Distribution of one simulation over MPI ranks (docs/parallel.md)."""

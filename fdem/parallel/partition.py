@@ -1,0 +1,144 @@
+"""One simulation on several MPI ranks: the particles split over the ranks (docs/parallel.md).
+
+The unit of distribution is the particle: cohesive elements never cross particles, so only
+contact couples the ranks. Every rank builds the whole model (the same node, cell and CIE
+numbers as a one-process run) and then keeps its own share of the work: the bulk cells and the
+CIEs of its particles, and the contact couples with an element of its particles (computed on
+ghost copies of the other ranks' elements near them, exchanged in C++ at every step). What is
+summed over the ranks (energies, counts, platen forces) is summed in rank order, so that a run
+is reproducible for a given rank count.
+
+    part = Partition.of(particles, comm, weights)   # comm: an mpi4py communicator
+    run = Run(model, terms, ..., partition=part)    # each term distributes itself (Term.distribute)
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import numpy as np
+
+from fdem import _kernels
+from fdem.errors import ConfigError
+
+
+def coordinate_bisection(points: np.ndarray, weights: np.ndarray, n_parts: int) -> np.ndarray:
+    """Recursive coordinate bisection: the part (0 .. n_parts-1) of every point. Each step
+    splits a set along the longest side of its points' box, at the point where the weight to the
+    left reaches the share of the parts that go left (n_left / n of them), ties broken by the
+    point's index: the same parts for the same input on any machine."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    weights = np.asarray(weights, dtype=float).reshape(-1)
+    if n_parts < 1:
+        raise ConfigError(f"partition: the number of parts must be >= 1, got {n_parts}")
+    if len(points) != len(weights):
+        raise ConfigError(f"partition: {len(points)} points but {len(weights)} weights")
+    if len(points) < n_parts:
+        raise ConfigError(f"partition: {len(points)} particles cannot be split over {n_parts} ranks (at least one each)")
+    if not np.all(weights > 0):
+        raise ConfigError("partition: every particle's weight must be positive")
+    part = np.zeros(len(points), dtype=np.int32)
+
+    def split(idx: np.ndarray, first: int, n: int) -> None:
+        if n == 1:
+            part[idx] = first
+            return
+        n_left = n // 2
+        p = points[idx]
+        axis = int(np.argmax(np.ptp(p, axis=0)))
+        order = idx[np.lexsort((idx, p[:, axis]))]  # by coordinate, then index
+        w = np.cumsum(weights[order])
+        target = w[-1] * n_left / n
+        k = int(np.searchsorted(w, target))  # the first k+1 points reach the target
+        k = min(max(k + 1, n_left), len(order) - (n - n_left))  # every part keeps a point
+        split(order[:k], first, n_left)
+        split(order[k:], first + n_left, n - n_left)
+
+    split(np.arange(len(points)), 0, n_parts)
+    return part
+
+
+class Partition:
+    """The ranks of a run and the rank of every particle.
+
+    comm      the mpi4py communicator of the run
+    owner     (n_particles,) int32 rank of every particle
+    kernel    the same communicator for the C++ terms (fdem._kernels.parallel.Communicator)
+    cohesive  this rank's cohesive term, once the cohesive term has distributed itself (the
+              contact reads its removals)
+    """
+
+    def __init__(self, comm, owner: np.ndarray):
+        self.comm = comm
+        self.rank = int(comm.Get_rank())
+        self.size = int(comm.Get_size())
+        self.owner = np.ascontiguousarray(owner, dtype=np.int32)
+        if len(self.owner) and (self.owner.min() < 0 or self.owner.max() >= self.size):
+            raise ConfigError(f"partition: particle ranks must lie in 0..{self.size - 1}")
+        self.kernel = _kernels.parallel.Communicator(comm.py2f())
+        self.cohesive = None
+        self.cell_owner: np.ndarray | None = None  # (n_cells,) rank of every cell, set by the Run
+        self.owned_nodes: np.ndarray | None = None  # (n_nodes,) bool: the nodes of this rank's cells
+        self.shared_nodes: np.ndarray | None = None  # (n_nodes,) bool: nodes of no cell (a membrane), every rank's
+        self.cie_cells: np.ndarray | None = None  # (n_cie, 2) the whole model's CIEs (their cells)
+        self.n_cie = 0
+
+    @classmethod
+    def of(cls, particles, comm, weights=None) -> "Partition":
+        """The particles of a ParticleMesh over the ranks of comm by coordinate bisection of
+        their centroids; weights (n_particles,) = the work of each (default: its tet count)."""
+        pc = np.asarray(particles.particle_of_cell)
+        n = int(particles.n_particles)
+        X = np.asarray(particles.mesh.geometry.x)[:, :3]
+        from fdem.fem import dolfinx_backend
+
+        verts = dolfinx_backend.cell_vertices(particles.mesh)
+        centre = X[verts].mean(axis=1)
+        count = np.bincount(pc, minlength=n).astype(float)
+        centroids = np.zeros((n, 3))
+        for d in range(3):
+            centroids[:, d] = np.bincount(pc, weights=centre[:, d], minlength=n) / np.maximum(count, 1)
+        w = count if weights is None else np.asarray(weights, dtype=float)
+        return cls(comm, coordinate_bisection(centroids, w, int(comm.Get_size())))
+
+    @property
+    def distributed(self) -> bool:
+        return self.size > 1
+
+    def owned_particles(self) -> np.ndarray:
+        return np.flatnonzero(self.owner == self.rank)
+
+    def owned_cells(self, particle_of_cell) -> np.ndarray:
+        """Mask of the cells of this rank's particles."""
+        return self.owner[np.asarray(particle_of_cell)] == self.rank
+
+    def sum(self, value):
+        """The sum over the ranks of a number or an array, added in rank order: the same on every
+        rank (the run's energies, counts, ...)."""
+        parts = self.comm.allgather(value)
+        total = parts[0]
+        for p in parts[1:]:
+            total = total + p
+        return total
+
+    def gather_rows(self, nodes_mask: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """values (n_rows, ...) with every rank's own rows (nodes_mask on each rank) put together,
+        on every rank: the state of the whole model (for output; not at every step)."""
+        mine = (np.flatnonzero(nodes_mask), np.asarray(values)[nodes_mask])
+        out = np.array(values, copy=True)
+        for idx, v in self.comm.allgather(mine):
+            out[idx] = v
+        return out
+
+
+@contextlib.contextmanager
+def abort_on_error(comm):
+    """A failure on one rank of a distributed run ends the whole job (the other ranks would wait
+    for it in the next exchange): the message, then MPI_Abort with exit code 2."""
+    try:
+        yield
+    except BaseException as e:
+        if comm.Get_size() > 1:
+            print(f"[rank {comm.Get_rank()}] run aborted: {type(e).__name__}: {e}", flush=True)
+            comm.Abort(2)
+        raise

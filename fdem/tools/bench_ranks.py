@@ -1,0 +1,77 @@
+"""`fdem bench-ranks`: the cost of one step of a triaxial test on however many MPI ranks the
+command is started with (mpirun -n N fdem bench-ranks --sample DIR), for the strong scaling of
+docs/parallel.md. A benchmark, not a test: it measures, it asserts nothing.
+
+The test is set up as `fdem triaxial` sets it up (its config, --set items), then advanced
+--steps steps from the installation (the pressure ramping up on the membrane, the contacts of the
+packing all present); each rank reports its wall time in the advance, the split of it (bulk and
+node update, each term), its cells, CIEs, contact couples and ghost nodes. Rank 0 prints one
+JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import time as wallclock
+
+import numpy as np
+
+
+def measure(cfg: dict, steps: int, comm) -> dict | None:
+    """The per-rank costs of `steps` steps of the triaxial test of cfg on the ranks of comm;
+    the summary on rank 0, None on the others."""
+    from fdem.experiments.triaxial import TriaxialTest
+
+    t0 = wallclock.perf_counter()
+    test = TriaxialTest(cfg, log=lambda *a: None, comm=comm)
+    setup = wallclock.perf_counter() - t0
+    run = test.engine
+    solver = run.solver
+    solver.advance(10)  # the first search and the caches
+    before = dict(solver.term_seconds)
+    comm.Barrier()
+    t1 = wallclock.perf_counter()
+    solver.advance(steps)
+    wall = wallclock.perf_counter() - t1
+    terms = {k: float(v - before.get(k, 0.0)) for k, v in solver.term_seconds.items()}
+    st = run.contact.driver.stats()
+    part = run.partition
+    cells = int(np.count_nonzero(part.cell_owner == part.rank)) if part is not None else run.model.n_cells
+    mine = {"rank": comm.Get_rank(), "wall_s": wall, "per_step_s": wall / steps, "terms_s": terms,
+            "bulk_and_update_s": wall - sum(terms.values()), "cells": cells,
+            "cies": int(run.cohesive.n_cie) if run.cohesive is not None else 0,
+            "contact_pairs": int(st["pairs"] + st["platen_pairs"]), "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
+            "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles)}
+    ranks = comm.gather(mine, root=0)
+    if comm.Get_rank() != 0:
+        return None
+    slowest = max(r["wall_s"] for r in ranks)
+    return {"ranks": comm.Get_size(), "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
+            "n_cells": run.model.n_cells, "n_particles": int(run.particles.n_particles),
+            "steps_per_s": steps / slowest, "per_rank": ranks}
+
+
+def add_parser(sub, common=None) -> None:
+    p = sub.add_parser("bench-ranks", help="cost per step of a triaxial test on the MPI ranks it runs on (docs/parallel.md)")
+    p.add_argument("config", nargs="?", default=None, help="TOML configuration of the triaxial test")
+    p.add_argument("--sample", required=True, help="the sample folder")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a configuration value")
+    p.add_argument("--steps", type=int, default=500, help="steps measured (after 10 warm-up steps)")
+    p.set_defaults(func=_command, mpi=True)
+
+
+def _command(args) -> int:
+    from mpi4py import MPI
+
+    from fdem import config
+    from fdem.experiments.triaxial import SCHEMA
+    from fdem.parallel.partition import abort_on_error
+
+    comm = MPI.COMM_WORLD
+    with abort_on_error(comm):
+        sets = list(args.set) + [f'triaxial.sample="{args.sample}"']
+        cfg = config.load(SCHEMA, args.config, sets, None)
+        res = measure(cfg, args.steps, comm)
+    if res is not None:
+        print(json.dumps(res))
+    return 0

@@ -1,0 +1,167 @@
+"""One simulation on several MPI ranks (fdem.parallel, docs/parallel.md): the particles of the
+tiny sample split over 2 ranks (oversubscribed on this machine) against one process.
+
+Every rank builds the whole model and advances its own particles; contact between particles of
+two ranks is computed by both on ghost copies, each keeping the forces on its own nodes, and the
+couples of every node are summed in the same order as in one process; the forces that several
+ranks add to a shared object (the membrane nodes, a platen) are summed exactly. So the node
+positions are bitwise those of one process, and only the sums over the ranks of their shares of
+the energies differ, in the last bits."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdem.errors import ConfigError
+from fdem.parallel.partition import coordinate_bisection
+
+SCRIPT = Path(__file__).with_name("tiny_sample_run.py")
+
+
+def mpirun(n: int, *args, cwd) -> subprocess.CompletedProcess:
+    exe = shutil.which("mpirun")
+    if exe is None:
+        pytest.skip("mpirun not found")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}  # this process may be an MPI singleton
+    return subprocess.run([exe, "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, *map(str, args)],
+                          capture_output=True, text=True, timeout=900, env=env, cwd=cwd)
+
+
+def run_tiny(tmp_path, ranks: int, mode: str, steps: int) -> dict:
+    out = tmp_path / f"{mode}-{ranks}.npz"
+    p = mpirun(ranks, SCRIPT, out, mode, steps, cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    d = np.load(out)
+    return {k: d[k] for k in d.files}
+
+
+@pytest.fixture(scope="module")
+def pressed(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("press")
+    return run_tiny(tmp, 1, "press", 1500), run_tiny(tmp, 2, "press", 1500)
+
+
+def test_coordinate_bisection_balances_the_weights_and_gives_the_same_parts_for_the_same_input():
+    rng = np.random.default_rng(3)
+    pts, w = rng.random((200, 3)) * [4.0, 1.0, 1.0], rng.random(200) + 0.5
+    for n in (1, 2, 3, 4, 7):
+        part = coordinate_bisection(pts, w, n)
+        assert sorted(set(part)) == list(range(n))
+        load = np.bincount(part, weights=w, minlength=n)
+        assert load.max() / load.mean() < 1.05  # no part more than 5 % above the mean
+        assert np.array_equal(part, coordinate_bisection(pts.copy(), w.copy(), n))
+    # two parts of a long row: a cut across its longest side
+    row = np.c_[np.arange(10.0), np.zeros(10), np.zeros(10)]
+    assert coordinate_bisection(row, np.ones(10), 2).tolist() == [0] * 5 + [1] * 5
+
+
+@pytest.mark.parametrize("pts, w, n, what", [
+    (np.zeros((1, 3)), np.ones(1), 2, "1 particles cannot be split over 2 ranks"),
+    (np.zeros((3, 3)), np.ones(2), 2, "3 points but 2 weights"),
+    (np.zeros((3, 3)), np.array([1.0, 0.0, 1.0]), 2, "weight must be positive"),
+    (np.zeros((3, 3)), np.ones(3), 0, "must be >= 1"),
+])
+def test_coordinate_bisection_refuses_bad_input_with_one_message(pts, w, n, what):
+    with pytest.raises(ConfigError, match=what):
+        coordinate_bisection(pts, w, n)
+
+
+def test_two_ranks_give_the_positions_of_one_process_bitwise_and_its_history_within_1e_10(pressed):
+    one, two = pressed
+    assert one["ghosts"][0] == 0 and two["ghosts"][0] > 0  # rank 0 reads nodes of rank 1 at every step
+    assert set(two["owner"]) == {0, 1}
+    keys = list(one["keys"])
+    assert keys == list(two["keys"])
+    h1, h2 = one["history"], two["history"]
+    col = {k: i for i, k in enumerate(keys)}
+    # the run exercises what crosses the ranks: contact, CIE damage and removals, the platens
+    assert h1[-1, col["contact_touching"]] > 100 and h1[-1, col["broken_cie"]] >= 3 and h1[-1, col["Ed_J"]] > 0
+    assert h1[:, col["platen_top_normal_force_N"]].max() > 0
+    np.testing.assert_array_equal(two["x"], one["x"])
+    for k in ("broken_cie", "contact_touching", "contact_pairs", "steps"):
+        np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
+    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
+    energy = np.abs(h1[:, col["W_J"]]).max() + np.abs(h1[:, col["Es_J"]]).max()
+    scale[col["energy_residual"]] = 1.0  # already relative
+    worst = (np.abs(h2 - h1) / scale).max(axis=0)
+    assert worst.max() < 1e-10, dict(zip(keys, worst))
+    assert energy > 0
+
+
+def test_contact_forces_across_the_rank_boundary_are_equal_and_opposite(tmp_path):
+    """No platens, no gravity: whatever the particles of the two ranks do to each other (here
+    they collide and break), the total momentum stays zero to round-off."""
+    two = run_tiny(tmp_path, 2, "collide", 800)
+    keys = list(two["keys"])
+    h = two["history"]
+    assert two["ghosts"][0] > 0 and h[-1, keys.index("contact_touching")] > 100 and h[-1, keys.index("broken_cie")] > 0
+    p = two["momentum"]  # [row] (P_x, P_y, P_z, sum of m |v|) summed over the ranks
+    assert p[0, 3] > 0.1
+    assert np.abs(p[:, :3]).max() < 1e-13 * p[:, 3].min()
+
+
+def test_a_single_particle_cannot_be_split_over_two_ranks(tmp_path):
+    p = mpirun(2, "-m", "fdem", "contact", "--set", "mesh.h=0.02", "--set", "time.duration=1e-6", "--out", tmp_path / "out",
+               cwd=tmp_path)
+    assert p.returncode != 0
+    assert "1 particles cannot be split over 2 ranks" in p.stdout + p.stderr
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_a_checkpoint_of_two_ranks_restarts_on_two_ranks_bitwise(tmp_path):
+    d = run_tiny(tmp_path, 2, "restart", 600)
+    assert d["broken"][0] > 0 and d["broken"][0] == d["broken"][1]
+    np.testing.assert_array_equal(d["xb"], d["xa"])
+    np.testing.assert_array_equal(d["eb"], d["ea"])
+
+
+TRIAXIAL = Path(__file__).with_name("tiny_triaxial_run.py")
+
+
+def history(folder: Path) -> tuple[list, np.ndarray]:
+    lines = (folder / "history.csv").read_text().splitlines()
+    return lines[0].split(","), np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+
+
+def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_process_bitwise(tmp_path):
+    """The membrane, the pressure on it and the servo platens are every rank's; the particles and
+    their contact with the membrane are split. Consolidation, then shearing to 0.2 %, with weak
+    grains: CIEs break and their faces join the surface the membrane touches."""
+    weak = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5"]
+    for n in (1, 2):
+        p = mpirun(n, TRIAXIAL, tmp_path / f"tx{n}", *weak, cwd=tmp_path)
+        assert p.returncode == 0, p.stdout + p.stderr
+    k1, h1 = history(tmp_path / "tx1")
+    k2, h2 = history(tmp_path / "tx2")
+    assert k1 == k2 and h1.shape == h2.shape
+    col = {k: i for i, k in enumerate(k1)}
+    assert h1[-1, col["stage"]] == 1 and h1[-1, col["eps_a"]] >= 0.002  # consolidated and sheared
+    assert h1[-1, col["membrane_contact_touching"]] > 0 and h1[-1, col["contact_touching"]] > 0
+    assert h1[-1, col["broken_cie"]] > 50
+    # the sums over the ranks of their shares (energies, broken area) are added in another order;
+    # everything else -- stresses, strains, volumes, platen and membrane forces, counts -- is the
+    # same to the bit: the forces on shared objects are summed exactly (core/exact_sum.hpp)
+    sums = {k for k in k1 if k.endswith("_J") or k in ("energy_residual", "Ek_over_W", "broken_area_m2")}
+    for k in k1:
+        if k not in sums:
+            np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
+    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
+    scale[col["energy_residual"]] = 1.0  # already relative to the work
+    worst = (np.abs(h2 - h1) / scale).max(axis=0)
+    assert worst.max() < 1e-12, {k: w for k, w in zip(k1, worst) if w >= 1e-12}
+    for f in sorted((tmp_path / "tx1" / "snapshots").glob("*.npz")):  # the whole model's node positions
+        a, b = np.load(f), np.load(tmp_path / "tx2" / "snapshots" / f.name)
+        np.testing.assert_array_equal(b["x"], a["x"])
+        np.testing.assert_array_equal(b["broken"], a["broken"])
+    s1 = json.loads((tmp_path / "tx1" / "summary.json").read_text())
+    s2 = json.loads((tmp_path / "tx2" / "summary.json").read_text())
+    assert s2["ranks"] == 2 and s1["ranks"] == 1
+    assert s2["q_peak_Pa"] == pytest.approx(s1["q_peak_Pa"], rel=1e-10)
+    assert s2["fragment_volumes_m3"] == pytest.approx(s1["fragment_volumes_m3"], rel=1e-12)
+    assert (tmp_path / "tx2" / "stress_strain.png").is_file() and (tmp_path / "tx2" / "membrane.pvd").is_file()

@@ -1,0 +1,100 @@
+"""Short breakable runs of the committed tiny sample (19 particles), on as many MPI ranks as the
+script is started with: the particles split over the ranks (fdem.parallel).
+
+    mpirun -n N python tiny_sample_run.py OUT.npz press|collide [steps]
+
+press    between two platens, the top one moving down at 3 m/s, strong gravity: contact across
+         the ranks, CIEs damaged and removed
+collide  no platens, no gravity: every node starts towards the sample's centre of mass at
+         speed proportional to its distance; the total momentum stays what it was (zero)
+restart  press for `steps`, checkpoint (one file, every rank's state), press `steps` more; a
+         second run built the same way restores the checkpoint and presses `steps`: OUT.npz
+         then holds both end states
+
+Rank 0 writes OUT.npz: the history, the final node positions (the whole model, gathered), the
+total momentum at every history row, the ghost nodes of rank 0. Used by
+tests/parallel/test_distributed_run.py."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from fdem import config
+from fdem.experiments.explicit_run import BREAKAGE
+from fdem.physics.platens import PLATEN
+from fdem.run.driver import Run
+from fdem.run.stages import Stage
+from fdem.samples import sample as sample_mod
+
+SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
+
+
+def build(mode: str, comm) -> Run:
+    sets = ["mesh.order=1", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
+            "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1"]
+    if mode == "press":
+        sets.append("loading.gravity=[0, 0, -2e5]")
+    cfg = config.load(BREAKAGE, None, sets)
+    cfg["boundary"] = {}
+    cfg["platens"] = {}
+    if mode == "press":
+        cfg["platens"] = {"bottom": {**PLATEN.defaults(), "at": "z_min"},
+                          "top": {**PLATEN.defaults(), "at": "z_max", "velocity": [0.0, 0.0, -3.0]}}
+    particles = sample_mod.load(SAMPLE).mesh(0.5, order=1, h_relative=True)
+    return Run.from_config(cfg, particles=particles, name="tiny", comm=comm)
+
+
+def restart(out: str, steps: int, comm) -> None:
+    from fdem.run import checkpoint as ckpt
+
+    a = build("press", comm)
+    a.solver.advance(steps)
+    path = Path(out).with_suffix(".h5")
+    ckpt.write(path, a.solver.save(), {"note": "test"}, "config", comm=comm)
+    a.solver.advance(steps)
+    xa, ea = a.positions(), a.energies()
+    b = build("press", comm)
+    ckpt.read(path).restore(b)
+    b.solver.advance(steps)
+    xb, eb = b.positions(), b.energies()
+    broken = np.array([a.broken_cie().sum(), b.broken_cie().sum()])  # collective: every rank
+    if comm.Get_rank() == 0:
+        keys = sorted(k for k in ea if k != "terms")
+        np.savez(out, xa=xa, xb=xb, ea=np.array([ea[k] for k in keys]), eb=np.array([eb[k] for k in keys]), broken=broken)
+
+
+def main(out: str, mode: str, steps: int) -> None:
+    comm = MPI.COMM_WORLD
+    if mode == "restart":
+        return restart(out, steps, comm)
+    run = build(mode, comm)
+    particles = run.particles
+    m = run.model.mass
+    mine = run.partition.owned_nodes if run.partition is not None else np.ones(len(m), dtype=bool)
+    if mode == "collide":
+        X = run.model.layout.X
+        c = (m[:, None] * X).sum(axis=0) / m.sum()
+        run.solver.set_velocity(np.ascontiguousarray(-200.0 * (X - c)))  # 2 m/s at 1 cm
+        run.solver.initialise()
+    momentum = []
+
+    def observe(r, row):
+        v = r.solver.v
+        p = r.sum(np.concatenate([(m[mine, None] * v[mine]).sum(axis=0), [(m[mine] * np.linalg.norm(v[mine], axis=1)).sum()]]))
+        momentum.append(p)
+
+    rows = []
+    run.run(Path(out).with_suffix(".dir"), [Stage("run", steps=steps)], history_every=max(steps // 10, 1), field_every=0,
+            observers=[lambda r, row: rows.append(row), observe], progress=False)
+    x = run.positions()
+    if comm.Get_rank() == 0:
+        keys = sorted(rows[0])
+        np.savez(out, keys=np.array(keys), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
+                 momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
+                 owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 1500)

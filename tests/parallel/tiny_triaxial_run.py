@@ -1,0 +1,20 @@
+"""The short triaxial test of tests/experiments/test_triaxial_experiment.py (the tiny sample,
+breakable, consolidation then shearing to 0.2 %) on as many MPI ranks as the script is started
+with (mpirun -n N python tiny_triaxial_run.py OUT [more --set items]): the particles split over
+the ranks (fdem.parallel). Rank 0 writes the run folder OUT. Used by
+tests/parallel/test_distributed_run.py."""
+
+import sys
+from pathlib import Path
+
+from mpi4py import MPI
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+from test_triaxial_experiment import SHORT  # noqa: E402
+
+from fdem import config  # noqa: E402
+from fdem.experiments import triaxial  # noqa: E402
+
+if __name__ == "__main__":
+    cfg = config.load(triaxial.SCHEMA, None, SHORT + ["run.threads=1", "triaxial.checkpoint_minutes=0", *sys.argv[2:]], 1)
+    triaxial.TriaxialTest(cfg, comm=MPI.COMM_WORLD).run(Path(sys.argv[1]), progress=False)
