@@ -159,8 +159,6 @@ class Driver : public core::ForceTerm {
         throw std::invalid_argument("contact: cie_global must list this rank's CIEs of the topology, increasing");
     removed_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
     softened_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
-    xc_.assign(x_ref_.begin(), x_ref_.end());
-    vc_.assign(x_ref_.size(), 0.0);
     dirty_ = true;
   }
   bool distributed() const { return distributed_; }
@@ -212,15 +210,16 @@ class Driver : public core::ForceTerm {
     }
     if (distributed_) {
       // one decision for all ranks: any rank's reason, the largest move of any rank's nodes
-      x = own_view(x, v);
-      v = vc_.data();
+      // the ghost nodes are this term's to write: the solver does not advance another rank's
+      // nodes (set_owned_nodes), so their slots in its state carry the owners' values
+      double* xw = const_cast<double*>(x);
+      double* vw = const_cast<double*>(v);
       double d[2] = {search ? 1.0 : 0.0, bp_.max_displacement(x)};
-      d[0] = comm_.max(d[0]);
-      d[1] = comm_.max(d[1]);
+      comm_.max(d, 2);
       moved_ = d[1];
       search = d[0] > 0.0 || moved_ > 0.5 * params.buffer;
-      if (search) refresh_remote(removed, n_removed, softened);
-      else halo_.exchange(comm_, xc_.data(), vc_.data());
+      if (search) refresh_remote(xw, vw, removed, n_removed, softened);
+      else halo_.exchange(comm_, xw, vw);
     } else if (!search) {
       moved_ = bp_.max_displacement(x);  // +inf before the first search
       search = moved_ > 0.5 * params.buffer;
@@ -334,10 +333,8 @@ class Driver : public core::ForceTerm {
     }
     for (double v : {e_friction_, e_penalty_, e_spring_}) a.put(v);
     a.put(stats);
-    a.tag("ranks", comm_.size());
     if (distributed_) {
-      a.put(xc_);
-      a.put(vc_);
+      a.tag("ranks", comm_.size());
       a.put(removed_all_);
       a.put(softened_all_);
     }
@@ -352,6 +349,7 @@ class Driver : public core::ForceTerm {
     a.get(soft_pending_);
     a.get(updates_since_build_);
     a.get(pairs_);
+    list_pair_elems();
     separation_.clear();  // unknown until the next search
     a.get(ppairs_);
     load_states(a, fric_);
@@ -375,10 +373,8 @@ class Driver : public core::ForceTerm {
     }
     for (double* v : {&e_friction_, &e_penalty_, &e_spring_}) a.get(*v);
     a.get(stats);
-    a.expect("ranks", comm_.size());
     if (distributed_) {
-      a.get(xc_);
-      a.get(vc_);
+      a.expect("ranks", comm_.size());
       a.get(removed_all_);
       a.get(softened_all_);
       build_halo();  // collective: every rank loads its own checkpoint
@@ -489,6 +485,16 @@ class Driver : public core::ForceTerm {
   // Force slots: tet-tet q -> slots 8q..8q+7 (a's nodes, then b's); platen pair r -> 8 n_pairs + 4r + k.
   std::vector<double> slot_force_;
   std::vector<double> box_, plane_;  // per-step element bounds (element_bounds), not state
+  std::vector<std::int32_t> pair_elems_;  // the elements of the candidate pairs, increasing (derived)
+  void list_pair_elems() {
+    pair_elems_.clear();
+    for (const CandidatePair& p : pairs_) {
+      pair_elems_.push_back(p.i);
+      pair_elems_.push_back(p.j);
+    }
+    std::sort(pair_elems_.begin(), pair_elems_.end());
+    pair_elems_.erase(std::unique(pair_elems_.begin(), pair_elems_.end()), pair_elems_.end());
+  }
   std::vector<double> separation_;    // [pair] face-plane separation at the search less the margin (not state)
   double moved_ = 0.0;                // largest node move since the search [m]
   bool skip_ = false;
@@ -559,7 +565,6 @@ class Driver : public core::ForceTerm {
   std::vector<std::vector<std::int32_t>> rank_nodes_;  // [rank] nodes of its elements, increasing
   std::vector<std::int32_t> cie_owner_, cie_global_;   // [cie] rank; [this rank's CIE] topology CIE
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
-  std::vector<double> xc_, vc_;  // [node][3] this rank's view: its nodes and the ghosts current
   parallel::NodeHalo halo_;
 
   bool owned(std::int32_t e) const { return !distributed_ || elem_owner_[static_cast<std::size_t>(e)] == comm_.rank(); }
@@ -572,24 +577,14 @@ class Driver : public core::ForceTerm {
       if (booked(static_cast<std::size_t>(i))) s += a[i];
     return s;
   }
-  // This rank's nodes from the solver's state into its view (ghosts stay as received).
-  const double* own_view(const double* x, const double* v) {
-    for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(comm_.rank())])
-      for (int d = 0; d < 3; ++d) {
-        const std::size_t i = 3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d);
-        xc_[i] = x[i];
-        vc_[i] = v[i];
-      }
-    return xc_.data();
-  }
   // Before a search: every rank's element nodes (x, v) and CIE flags from their owners.
-  void refresh_remote(const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
+  void refresh_remote(double* x, double* v, const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
     const int me = comm_.rank();
     std::vector<double> mine;
     mine.reserve(6 * rank_nodes_[static_cast<std::size_t>(me)].size());
     for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(me)]) {
-      for (int d = 0; d < 3; ++d) mine.push_back(xc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
-      for (int d = 0; d < 3; ++d) mine.push_back(vc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+      for (int d = 0; d < 3; ++d) mine.push_back(x[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+      for (int d = 0; d < 3; ++d) mine.push_back(v[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
     }
     const std::vector<double> all = comm_.allgatherv(mine);
     std::size_t o = 0;
@@ -597,8 +592,8 @@ class Driver : public core::ForceTerm {
       for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(r)]) {
         if (r != me)
           for (int d = 0; d < 3; ++d) {
-            xc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + static_cast<std::size_t>(d)];
-            vc_[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + 3 + static_cast<std::size_t>(d)];
+            x[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + static_cast<std::size_t>(d)];
+            v[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + 3 + static_cast<std::size_t>(d)];
           }
         o += 6;
       }
@@ -680,6 +675,7 @@ class Driver : public core::ForceTerm {
     if (distributed_)  // the couples of this rank: an element of its own
       pairs_.erase(std::remove_if(pairs_.begin(), pairs_.end(), [&](const CandidatePair& p) { return !owned(p.i) && !owned(p.j); }), pairs_.end());
     keep_near_pairs(x);
+    list_pair_elems();
     match_pairs(old_pairs_, pairs_, match_);
     fric_.assign(pairs_.size(), FrictionState{});
     used_.assign(old_pairs_.size(), 0);
@@ -823,10 +819,12 @@ class Driver : public core::ForceTerm {
   void element_bounds(const double* x) {
     box_.resize(6 * static_cast<std::size_t>(topo.n_elems));
     plane_.resize(17 * static_cast<std::size_t>(topo.n_elems));
-    const std::ptrdiff_t na = static_cast<std::ptrdiff_t>(topo.active.size());
+    // only the elements of candidate pairs are read (an MPI rank's: its own and its ghosts)
+    const std::vector<std::int32_t>& list = pair_elems_;
+    const std::ptrdiff_t na = static_cast<std::ptrdiff_t>(list.size());
 #pragma omp parallel for schedule(static) if (na > 4096)
     for (std::ptrdiff_t k = 0; k < na; ++k) {
-      const std::int32_t e = topo.active[static_cast<std::size_t>(k)];
+      const std::int32_t e = list[static_cast<std::size_t>(k)];
       const Mat34 y = gather(x, e);
       double* b = &box_[6 * static_cast<std::size_t>(e)];
       double extent = 0.0;

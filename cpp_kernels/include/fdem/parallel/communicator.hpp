@@ -64,6 +64,11 @@ class Communicator {
     check(MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, comm_), "allreduce");
     return out;
   }
+  /// Element-wise largest of v[0..n) over the ranks, in place (one reduction).
+  void max(double* v, int n) const {
+    if (serial() || n == 0) return;
+    check(MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_DOUBLE, MPI_MAX, comm_), "allreduce");
+  }
 
   /// Element-wise sum of v over the ranks, added in rank order: the same doubles on every rank.
   void sum_in_rank_order(double* v, int n) const {
@@ -79,18 +84,22 @@ class Communicator {
 
   /// Element-wise exact sum of a[0..n) over the ranks (core::ExactSum: the same bits as one
   /// process adding all the terms, on every rank).
+  /// One reduction (MPI_Allreduce with an integer-sum operation on the packed values): the
+  /// message size does not grow with the number of ranks, and integer addition in any order
+  /// gives every rank the same bits.
   void sum_exact(core::ExactSum* a, int n) const {
     if (serial() || n == 0) return;
-    const int nb = n * core::ExactSum::kBytes;
-    std::vector<unsigned char> mine(static_cast<std::size_t>(nb)), all(static_cast<std::size_t>(nb) * static_cast<std::size_t>(size_));
-    for (int i = 0; i < n; ++i) a[i].pack(&mine[static_cast<std::size_t>(i) * core::ExactSum::kBytes]);
-    check(MPI_Allgather(mine.data(), nb, MPI_BYTE, all.data(), nb, MPI_BYTE, comm_), "allgather");
-    for (int i = 0; i < n; ++i) {
-      core::ExactSum s;
-      for (int r = 0; r < size_; ++r)
-        s.add(core::ExactSum::unpack(&all[static_cast<std::size_t>(r) * static_cast<std::size_t>(nb) + static_cast<std::size_t>(i) * core::ExactSum::kBytes]));
-      a[i] = s;
+    static MPI_Datatype type = MPI_DATATYPE_NULL;
+    static MPI_Op op = MPI_OP_NULL;
+    if (type == MPI_DATATYPE_NULL) {  // created once per process, freed by MPI_Finalize
+      check(MPI_Type_contiguous(core::ExactSum::kBytes, MPI_BYTE, &type), "type_contiguous");
+      check(MPI_Type_commit(&type), "type_commit");
+      check(MPI_Op_create(&exact_sum_op, 1, &op), "op_create");
     }
+    std::vector<unsigned char> buf(static_cast<std::size_t>(n) * core::ExactSum::kBytes);
+    for (int i = 0; i < n; ++i) a[i].pack(&buf[static_cast<std::size_t>(i) * core::ExactSum::kBytes]);
+    check(MPI_Allreduce(MPI_IN_PLACE, buf.data(), n, type, op, comm_), "allreduce");
+    for (int i = 0; i < n; ++i) a[i] = core::ExactSum::unpack(&buf[static_cast<std::size_t>(i) * core::ExactSum::kBytes]);
   }
 
   /// Every rank's vector, concatenated in rank order; counts[r] = rank r's length.
@@ -157,6 +166,15 @@ class Communicator {
  private:
   MPI_Comm comm_ = MPI_COMM_SELF;
   int rank_ = 0, size_ = 1;
+  static void exact_sum_op(void* in, void* inout, int* len, MPI_Datatype*) {
+    const auto* a = static_cast<const unsigned char*>(in);
+    auto* b = static_cast<unsigned char*>(inout);
+    for (int i = 0; i < *len; ++i) {
+      core::ExactSum s = core::ExactSum::unpack(b + static_cast<std::size_t>(i) * core::ExactSum::kBytes);
+      s.add(core::ExactSum::unpack(a + static_cast<std::size_t>(i) * core::ExactSum::kBytes));
+      s.pack(b + static_cast<std::size_t>(i) * core::ExactSum::kBytes);
+    }
+  }
   static void check(int err, const char* what) {
     if (err != MPI_SUCCESS) throw std::runtime_error(std::string("parallel: MPI ") + what + " failed (error " + std::to_string(err) + ")");
   }
