@@ -4,9 +4,10 @@ The unit of distribution is the particle: cohesive elements never cross particle
 contact couples the ranks. Every rank builds the whole model (the same node, cell and CIE
 numbers as a one-process run) and then keeps its own share of the work: the bulk cells and the
 CIEs of its particles, and the contact couples with an element of its particles (computed on
-ghost copies of the other ranks' elements near them, exchanged in C++ at every step). What is
-summed over the ranks (energies, counts, platen forces) is summed in rank order, so that a run
-is reproducible for a given rank count.
+ghost copies of the other ranks' elements near them, exchanged in C++ at every step). The
+forces several ranks add to a shared object (a membrane node, a platen) are summed exactly in
+C++, so that the positions are bitwise those of one process; the ranks' shares of the energies
+and counts are summed here in rank order (reproducible for a given rank count).
 
     part = Partition.of(particles, comm, weights)   # comm: an mpi4py communicator
     run = Run(model, terms, ..., partition=part)    # each term distributes itself (Term.distribute)
@@ -104,13 +105,6 @@ class Partition:
     @property
     def distributed(self) -> bool:
         return self.size > 1
-
-    def owned_particles(self) -> np.ndarray:
-        return np.flatnonzero(self.owner == self.rank)
-
-    def owned_cells(self, particle_of_cell) -> np.ndarray:
-        """Mask of the cells of this rank's particles."""
-        return self.owner[np.asarray(particle_of_cell)] == self.rank
 
     def sum(self, value):
         """The sum over the ranks of a number or an array, added in rank order: the same on every

@@ -329,7 +329,7 @@ class ParticleContact : public core::ForceTerm {
 
   /// MPI ranks (docs/parallel.md): every rank has the whole membrane and the surface of its own
   /// particles (set_particle_surface); the contact forces on the membrane nodes are then summed
-  /// over the ranks in rank order at every step, so that every rank moves the membrane alike.
+  /// exactly over the ranks at every step, so that every rank moves the membrane alike.
   /// compute() is collective from then on.
   void set_partition(const parallel::Communicator& c) {
     if (c.serial()) return;
