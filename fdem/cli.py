@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     ranks = mpi_world_size()
     if ranks > 1 and not getattr(args, "mpi", False):
         print(f"fdem: error: `fdem {args.command}` runs as one process: under mpirun -n {ranks} every rank would run it "
-              f"whole (on several ranks: fdem elastic, breakage, contact, triaxial, weibull, triaxial-series; docs/parallel.md)",
+              f"whole (on several ranks: fdem elastic, breakage, contact, sample, triaxial, weibull, triaxial-series; docs/parallel.md)",
               file=sys.stderr)
         return 2
     try:

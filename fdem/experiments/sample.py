@@ -174,7 +174,8 @@ def generate(s: dict, seed: int, log=print):
 class Packer:
     """The packing run: builds the coarse model and the protocol, and reads the placements."""
 
-    def __init__(self, cfg: dict, hulls, packing, log=print):
+    def __init__(self, cfg: dict, hulls, packing, log=print, comm=None):
+        """comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel)."""
         self.cfg, self.log = cfg, log
         s, p = cfg["sample"], cfg["packing"]
         self.hulls = hulls
@@ -199,10 +200,16 @@ class Packer:
         self.platens = contact.platens
         k_wall = 8.0 * contact.eps_p / contact.driver.mean_face_height
         wall = CylinderWall(exterior_triangles(model, self.particles), X, self.radius, k_wall)
+        partition = None
+        if comm is not None and comm.Get_size() > 1:
+            from fdem.parallel.partition import Partition
+
+            partition = Partition.of(self.particles, comm)
         self.run = Run(model, [contact, contact.platens, wall], time={"dt": 0.0, "safety": 0.8},
                        damping={"mass": p["damping"]}, gravity=(0.0, 0.0, -p["gravity"]), threads=cfg["run"]["threads"],
-                       name="sample")
-        self.model, self.contact, self.wall = model, contact, wall
+                       name="sample", partition=partition)
+        self.model, self.contact = model, contact
+        self.wall = next(t for t in self.run.terms if t.name == "wall")  # on MPI ranks: this rank's
         self.mass = float(np.sum(model.mass))
         self.cells_of = [np.flatnonzero(self.particles.particle_of_cell == i) for i in range(len(hulls))]
         self.outcome = "not compacted"
@@ -222,11 +229,12 @@ class Packer:
         return float(self.platens.state("top")["normal_force"]) / (math.pi * self.radius ** 2)
 
     def wall_pressure(self) -> float:
-        x = np.asarray(self.run.solver.x)
-        return self.wall.kernel.radial_force / (2 * math.pi * self.radius * max(float(np.ptp(x[:, 2])), 1e-300))
+        x = self.run.positions()
+        force = self.run.sum(self.wall.kernel.radial_force)
+        return force / (2 * math.pi * self.radius * max(float(np.ptp(x[:, 2])), 1e-300))
 
     def rms_speed(self) -> float:
-        return math.sqrt(2.0 * self.run.solver.energies()["Ek"] / self.mass)
+        return math.sqrt(2.0 * self.run.energies()["Ek"] / self.mass)
 
     def columns(self, run, e: dict) -> dict:
         return {"height_m": self.top_z(), "void_ratio": self.void_ratio(), "top_stress_Pa": self.top_stress(),
@@ -257,7 +265,7 @@ class Packer:
             # the target height exactly, unless the compaction stress stops it first; a settled
             # column lower than the target height has the platen put at it
             self.z_target = self.V_s * (1 + self.target_e) / area
-            z_top = max(float(np.asarray(run.solver.x)[:, 2].max()) + self.cfg["sample"]["gap"], self.z_target)
+            z_top = max(float(run.positions()[:, 2].max()) + self.cfg["sample"]["gap"], self.z_target)
             u = np.asarray(self.platens.state("top")["displacement"], dtype=float)
             u[2] -= self.top_z() - z_top
             if z_top > self.z_target:
@@ -321,7 +329,7 @@ class Packer:
         with the initial one) and the largest distance of a node from its rigidly moved
         position (the packing's deformation)."""
         X = self.model.layout.X
-        x = np.asarray(self.run.solver.x)
+        x = self.run.positions()
         cn = self.model.layout.cell_nodes
         Rs, ts, worst = [], [], 0.0
         for i, cells in enumerate(self.cells_of):
@@ -333,12 +341,14 @@ class Packer:
         return np.array(Rs), np.array(ts), worst
 
 
-def make_sample(cfg: dict, out_dir, progress: bool | None = False, log=print) -> dict:
-    """Generates, packs and writes a sample folder; returns the summary (summary.json last)."""
+def make_sample(cfg: dict, out_dir, progress: bool | None = False, log=print, comm=None) -> dict:
+    """Generates, packs and writes a sample folder; returns the summary (summary.json last).
+    comm: an mpi4py communicator of several ranks to split the packing's particles over (every
+    rank generates the same particles; rank 0 writes the folder)."""
     s = cfg["sample"]
     t_start = wallclock.perf_counter()
     dist, hulls, packing = generate(s, cfg["run"]["seed"], log)
-    packer = Packer(cfg, hulls, packing, log)
+    packer = Packer(cfg, hulls, packing, log, comm=comm)
     run = packer.run
     run.terms.append(_Columns(packer))
     log(f"sample: packing mesh {run.describe()}")
@@ -388,6 +398,10 @@ class _Columns(Term):
     def columns(self, run, e):
         return self.packer.columns(run, e)
 
+    def distribute(self, partition):
+        """Its columns come from the platens and the energies, which the run sums over the ranks."""
+        return self
+
 
 def counts(sample: Sample, s: dict) -> dict:
     return {"particles": len(sample), "d_eq_min_m": float(sample.d_eq.min()), "d_eq_max_m": float(sample.d_eq.max())}
@@ -398,7 +412,7 @@ def add_parser(sub, common) -> None:
     common(p, "results/sample")
     p.add_argument("--preset", choices=list(PRESETS), default=None, help="container size preset (sample.preset)")
     p.add_argument("--dry-run", action="store_true", help="print the counts, memory and projected cost; make nothing")
-    p.set_defaults(func=_command)
+    p.set_defaults(func=_command, mpi=True)  # the packing's particles split over the ranks
 
 
 def _command(args) -> int:
@@ -409,7 +423,16 @@ def _command(args) -> int:
 
         print(projection.report(cfg))
         return 0
-    s = make_sample(cfg, args.out, progress=False if args.no_progress else None)
+    from mpi4py import MPI
+
+    from fdem.parallel.partition import abort_on_error
+
+    comm = MPI.COMM_WORLD  # under mpirun -n N: the packing's particles split over the N ranks
+    with abort_on_error(comm):
+        s = make_sample(cfg, args.out, progress=False if args.no_progress or comm.Get_rank() else None,
+                        log=print if comm.Get_rank() == 0 else (lambda *a: None), comm=comm)
+    if comm.Get_rank() != 0:
+        return 0
     print(f"sample: {s['n_particles']} particles, void ratio {s['void_ratio']:.4f} (target {s['target_void_ratio']}; "
           f"{s['outcome']}), height {1e3 * s['height_m']:.1f} mm, largest overlap {1e6 * s['largest_overlap_packed_m']:.1f} um "
           f"removed by shrinking {s['particles_shrunk']} particles by at most {100 * s['largest_shrink']:.2f} %, "

@@ -44,12 +44,19 @@ class CylinderWall(Term):
         self.kernel = _kernels.contact.CylinderWall(nodes, area, len(self.X), float(self.center[0]), float(self.center[1]),
                                                     float(self.radius), float(self.penalty))
 
+    def distribute(self, partition) -> "CylinderWall":
+        """The wall against the surface of this rank's particles."""
+        from dataclasses import replace
+
+        tri = np.asarray(self.triangles)
+        return replace(self, triangles=np.ascontiguousarray(tri[partition.owned_nodes[tri].all(axis=1)]))
+
     def columns(self, run, e: dict) -> dict:
-        x = run.solver.x
+        x = run.positions()
         height = max(float(np.ptp(x[:, 2])), 1e-300)
-        F = self.kernel.radial_force
-        return {"wall_radial_force_N": F, "wall_pressure_Pa": F / (2 * math.pi * self.radius * height),
-                "Es_wall_J": self.energy()["stored"]}
+        F, stored = run.sum(np.array([self.kernel.radial_force, self.energy()["stored"]]))  # a rank's share, summed
+        return {"wall_radial_force_N": float(F), "wall_pressure_Pa": float(F) / (2 * math.pi * self.radius * height),
+                "Es_wall_J": float(stored)}
 
     def describe(self) -> str:
         return f"cylinder wall R = {self.radius * 1e3:.1f} mm"

@@ -165,3 +165,18 @@ def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_
     assert s2["q_peak_Pa"] == pytest.approx(s1["q_peak_Pa"], rel=1e-10)
     assert s2["fragment_volumes_m3"] == pytest.approx(s1["fragment_volumes_m3"], rel=1e-12)
     assert (tmp_path / "tx2" / "stress_strain.png").is_file() and (tmp_path / "tx2" / "membrane.pvd").is_file()
+
+
+def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_path):
+    """`fdem sample`'s short packing (tests/experiments/test_sample.py): the cylinder wall and the
+    platens against the particles of two ranks."""
+    for n in (1, 2):
+        p = mpirun(n, Path(__file__).with_name("sample_run.py"), tmp_path / f"s{n}", cwd=tmp_path)
+        assert p.returncode == 0, p.stdout + p.stderr
+    a, b = (json.loads((tmp_path / f"s{n}" / "sample.json").read_text()) for n in (1, 2))
+    assert a["particles"] == b["particles"]  # the hulls and their placements, every float to the last bit
+    assert a["void_ratio"] == b["void_ratio"] and a["height_m"] == b["height_m"]
+    assert a["packing"]["largest_rigid_misfit_m"] == b["packing"]["largest_rigid_misfit_m"]
+    s2 = json.loads((tmp_path / "s2" / "summary.json").read_text())
+    assert s2["ranks"] == 2 and s2["steps"] == json.loads((tmp_path / "s1" / "summary.json").read_text())["steps"]
+    assert max(st["wall_pressure_Pa"] for st in b["packing"].values() if isinstance(st, dict) and "wall_pressure_Pa" in st) > 0
