@@ -143,13 +143,6 @@ class Driver : public core::ForceTerm {
     elem_owner_.resize(static_cast<std::size_t>(topo.n_elems));
     for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
       elem_owner_[static_cast<std::size_t>(e)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cell_of(static_cast<std::int32_t>(e)))]];
-    // the nodes of each rank's elements (increasing): what a full refresh sends
-    rank_nodes_.assign(static_cast<std::size_t>(c.size()), {});
-    std::vector<std::int32_t> node_rank(static_cast<std::size_t>(topo.n_nodes), -1);
-    for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
-      for (int k = 0; k < 4; ++k) node_rank[static_cast<std::size_t>(topo.elem_nodes[static_cast<std::size_t>(4 * e + k)])] = elem_owner_[static_cast<std::size_t>(e)];
-    for (std::ptrdiff_t n = 0; n < topo.n_nodes; ++n)
-      if (node_rank[static_cast<std::size_t>(n)] >= 0) rank_nodes_[static_cast<std::size_t>(node_rank[static_cast<std::size_t>(n)])].push_back(static_cast<std::int32_t>(n));
     cie_owner_.resize(static_cast<std::size_t>(topo.n_cie));
     for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k)
       cie_owner_[static_cast<std::size_t>(k)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cie_cells[static_cast<std::size_t>(2 * k)])]];
@@ -562,9 +555,11 @@ class Driver : public core::ForceTerm {
   parallel::Communicator comm_;  // one rank unless set_partition
   bool distributed_ = false;
   std::vector<std::int32_t> elem_owner_;               // [elem] rank
-  std::vector<std::vector<std::int32_t>> rank_nodes_;  // [rank] nodes of its elements, increasing
   std::vector<std::int32_t> cie_owner_, cie_global_;   // [cie] rank; [this rank's CIE] topology CIE
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
+  double own_box_[6] = {0, 0, 0, 0, 0, 0};                // box of this rank's active elements at the last search
+  std::vector<std::uint32_t> fresh_;                      // [node] stamp of the search that last received it
+  std::uint32_t stamp_ = 0;
   parallel::NodeHalo halo_;
 
   bool owned(std::int32_t e) const { return !distributed_ || elem_owner_[static_cast<std::size_t>(e)] == comm_.rank(); }
@@ -577,41 +572,91 @@ class Driver : public core::ForceTerm {
       if (booked(static_cast<std::size_t>(i))) s += a[i];
     return s;
   }
-  // Before a search: every rank's element nodes (x, v) and CIE flags from their owners.
+  // Before a search: the CIE flags of every rank, then from every other rank the current nodes
+  // of its elements that come within the buffer of the box of this rank's own (the only ones a
+  // couple of this rank can involve; search_elements looks at no other).
   void refresh_remote(double* x, double* v, const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
-    const int me = comm_.rank();
-    std::vector<double> mine;
-    mine.reserve(6 * rank_nodes_[static_cast<std::size_t>(me)].size());
-    for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(me)]) {
-      for (int d = 0; d < 3; ++d) mine.push_back(x[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
-      for (int d = 0; d < 3; ++d) mine.push_back(v[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
-    }
-    const std::vector<double> all = comm_.allgatherv(mine);
-    std::size_t o = 0;
-    for (int r = 0; r < comm_.size(); ++r)
-      for (std::int32_t n : rank_nodes_[static_cast<std::size_t>(r)]) {
-        if (r != me)
-          for (int d = 0; d < 3; ++d) {
-            x[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + static_cast<std::size_t>(d)];
-            v[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = all[o + 3 + static_cast<std::size_t>(d)];
-          }
-        o += 6;
+    const int me = comm_.rank(), size = comm_.size();
+    if (topo.n_cie > 0) {
+      std::vector<std::uint8_t> flags;  // this rank's CIEs: bit 0 removed, bit 1 softened
+      for (std::int32_t g : cie_global_)
+        flags.push_back(static_cast<std::uint8_t>((removed[g] ? 1 : 0) | (softened && softened[g] ? 2 : 0)));
+      std::vector<int> counts;
+      const std::vector<std::uint8_t> fa = comm_.allgatherv(flags, &counts);
+      std::vector<std::size_t> next(static_cast<std::size_t>(size), 0);
+      for (int r = 1; r < size; ++r) next[static_cast<std::size_t>(r)] = next[static_cast<std::size_t>(r) - 1] + static_cast<std::size_t>(counts[static_cast<std::size_t>(r) - 1]);
+      for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k) {  // each rank's CIEs arrive in increasing order
+        const std::uint8_t f = fa[next[static_cast<std::size_t>(cie_owner_[static_cast<std::size_t>(k)])]++];
+        removed_all_[static_cast<std::size_t>(k)] = f & 1;
+        softened_all_[static_cast<std::size_t>(k)] = (f >> 1) & 1;
       }
-    if (topo.n_cie == 0) return;
-    std::vector<std::uint8_t> flags;  // this rank's CIEs: bit 0 removed, bit 1 softened
-    for (std::int32_t g : cie_global_)
-      flags.push_back(static_cast<std::uint8_t>((removed[g] ? 1 : 0) | (softened && softened[g] ? 2 : 0)));
-    std::vector<int> counts;
-    const std::vector<std::uint8_t> fa = comm_.allgatherv(flags, &counts);
-    std::vector<std::size_t> next(static_cast<std::size_t>(comm_.size()), 0);
-    for (int r = 1; r < comm_.size(); ++r) next[static_cast<std::size_t>(r)] = next[static_cast<std::size_t>(r) - 1] + static_cast<std::size_t>(counts[static_cast<std::size_t>(r) - 1]);
-    for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k) {  // each rank's CIEs arrive in increasing order
-      const std::uint8_t f = fa[next[static_cast<std::size_t>(cie_owner_[static_cast<std::size_t>(k)])]++];
-      removed_all_[static_cast<std::size_t>(k)] = f & 1;
-      softened_all_[static_cast<std::size_t>(k)] = (f >> 1) & 1;
+      topo.sync_removed(removed_all_.data(), n_removed);
+      if (softened) topo.sync_softened(softened_all_.data(), n_removed);
     }
-    topo.sync_removed(removed_all_.data(), n_removed);
-    if (softened) topo.sync_softened(softened_all_.data(), n_removed);
+    // the box of this rank's active elements, and every rank's
+    for (int d = 0; d < 3; ++d) {
+      own_box_[d] = std::numeric_limits<double>::infinity();
+      own_box_[3 + d] = -std::numeric_limits<double>::infinity();
+    }
+    for (std::int32_t e : topo.active)
+      if (owned(e)) {
+        double a[6];
+        elem_box(x, e, a);
+        for (int d = 0; d < 3; ++d) {
+          own_box_[d] = std::min(own_box_[d], a[d]);
+          own_box_[3 + d] = std::max(own_box_[3 + d], a[3 + d]);
+        }
+      }
+    const std::vector<double> boxes = comm_.allgatherv(std::vector<double>(own_box_, own_box_ + 6));
+    std::vector<std::vector<std::int32_t>> ids(static_cast<std::size_t>(size));
+    std::vector<std::vector<double>> vals(static_cast<std::size_t>(size));
+    std::vector<std::int32_t> mark(static_cast<std::size_t>(topo.n_nodes), 0);  // r + 1: listed for rank r
+    for (int r = 0; r < size; ++r) {
+      if (r == me) continue;
+      const double* B = &boxes[6 * static_cast<std::size_t>(r)];
+      std::vector<std::int32_t>& out = ids[static_cast<std::size_t>(r)];
+      for (std::int32_t e : topo.active)
+        if (owned(e) && near_box(x, e, B))
+          for (int k = 0; k < 4; ++k) {
+            const std::int32_t n = topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)];
+            if (mark[static_cast<std::size_t>(n)] != r + 1) {
+              mark[static_cast<std::size_t>(n)] = r + 1;
+              out.push_back(n);
+            }
+          }
+      for (std::int32_t n : out)
+        for (const double* src : {x, v})
+          for (int d = 0; d < 3; ++d) vals[static_cast<std::size_t>(r)].push_back(src[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+    }
+    const std::vector<std::vector<std::int32_t>> in_ids = comm_.alltoallv(ids);
+    const std::vector<std::vector<double>> in_vals = comm_.alltoallv(vals);
+    ++stamp_;
+    fresh_.resize(static_cast<std::size_t>(topo.n_nodes), 0);
+    for (int r = 0; r < size; ++r) {
+      if (r == me) continue;
+      const auto& ni = in_ids[static_cast<std::size_t>(r)];
+      const double* b = in_vals[static_cast<std::size_t>(r)].data();
+      for (std::int32_t n : ni) {
+        for (double* dst : {x, v})
+          for (int d = 0; d < 3; ++d) dst[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = *b++;
+        fresh_[static_cast<std::size_t>(n)] = stamp_;
+      }
+    }
+  }
+  void elem_box(const double* x, std::int32_t e, double* a) const {
+    const Mat34 y = gather(x, e);
+    for (int d = 0; d < 3; ++d) {
+      a[d] = y.row(d).minCoeff();
+      a[3 + d] = y.row(d).maxCoeff();
+    }
+  }
+  // Element e's box comes within the buffer of the box B (lo[3], hi[3]).
+  bool near_box(const double* x, std::int32_t e, const double* B) const {
+    double a[6];
+    elem_box(x, e, a);
+    bool near = true;
+    for (int d = 0; d < 3; ++d) near = near && a[d] <= B[3 + d] + params.buffer && a[3 + d] >= B[d] - params.buffer;
+    return near;
   }
   // After a search: the ghost nodes this rank reads, from their owners, every step.
   void build_halo() {
@@ -626,39 +671,18 @@ class Driver : public core::ForceTerm {
     }
     halo_.build(comm_, need);
   }
-  // The elements a search on this rank looks at: its own, and the others' whose box comes within
-  // the buffer of the box of its own (no couple of its own can involve any other).
+  // The elements a search on this rank looks at: its own, and the others' whose nodes it has just
+  // received (refresh_remote: those within the buffer of its own elements' box).
   std::vector<std::int32_t> search_elements(const double* x) const {
     if (!distributed_) return topo.active;
-    double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
-    double hi[3] = {-lo[0], -lo[0], -lo[0]};
-    auto box = [&](std::int32_t e, double* a, double* b) {
-      const Mat34 y = gather(x, e);
-      for (int d = 0; d < 3; ++d) {
-        a[d] = y.row(d).minCoeff();
-        b[d] = y.row(d).maxCoeff();
-      }
-    };
-    for (std::int32_t e : topo.active)
-      if (owned(e)) {
-        double a[3], b[3];
-        box(e, a, b);
-        for (int d = 0; d < 3; ++d) {
-          lo[d] = std::min(lo[d], a[d]);
-          hi[d] = std::max(hi[d], b[d]);
-        }
-      }
     std::vector<std::int32_t> keep;
     for (std::int32_t e : topo.active) {
-      if (owned(e)) {
-        keep.push_back(e);
-        continue;
+      bool take = owned(e);
+      if (!take) {
+        take = near_box(x, e, own_box_);
+        for (int k = 0; k < 4 && take; ++k) take = fresh_[static_cast<std::size_t>(topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)])] == stamp_;
       }
-      double a[3], b[3];
-      box(e, a, b);
-      bool near = true;
-      for (int d = 0; d < 3; ++d) near = near && a[d] <= hi[d] + params.buffer && b[d] >= lo[d] - params.buffer;
-      if (near) keep.push_back(e);
+      if (take) keep.push_back(e);
     }
     return keep;
   }
