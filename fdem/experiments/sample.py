@@ -200,14 +200,9 @@ class Packer:
         self.platens = contact.platens
         k_wall = 8.0 * contact.eps_p / contact.driver.mean_face_height
         wall = CylinderWall(exterior_triangles(model, self.particles), X, self.radius, k_wall)
-        partition = None
-        if comm is not None and comm.Get_size() > 1:
-            from fdem.parallel.partition import Partition
-
-            partition = Partition.of(self.particles, comm)
         self.run = Run(model, [contact, contact.platens, wall], time={"dt": 0.0, "safety": 0.8},
                        damping={"mass": p["damping"]}, gravity=(0.0, 0.0, -p["gravity"]), threads=cfg["run"]["threads"],
-                       name="sample", partition=partition)
+                       name="sample", comm=comm)
         self.model, self.contact = model, contact
         self.wall = next(t for t in self.run.terms if t.name == "wall")  # on MPI ranks: this rank's
         self.mass = float(np.sum(model.mass))

@@ -219,14 +219,9 @@ class TriaxialTest:
         pressure = PressureLoad(membrane.triangles, X, t["pressure"], ramp=t["pressure_ramp"], t_start=0.0, name="confining",
                                 area_factor=(apothem - skin) / apothem)
         self.columns = _Columns(self)
-        partition = None
-        if comm is not None and comm.Get_size() > 1:
-            from fdem.parallel.partition import Partition
-
-            partition = Partition.of(particles, comm)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
-                          name="triaxial", partition=partition)
+                          name="triaxial", comm=comm)
         self.model, self.particles, self.cohesive = model, particles, cohesive
         self.contact, self.platens, self.membrane, self.mcontact, self.pressure = contact, contact.platens, membrane, mcontact, pressure
         self.solver = self.engine.solver
@@ -445,14 +440,9 @@ class TriaxialTest:
             ck.check_config(text)
         elif start_from is not None:
             ck = self.consolidated_start(start_from, text)
-        part = self.engine.partition
-        if part is not None and part.rank != 0:  # MPI ranks: rank 0 writes the folder, the others a scratch copy
-            import tempfile
-
-            out_dir = Path(tempfile.mkdtemp(prefix=f"fdem-triaxial-rank{part.rank}-"))
-        self.out_dir = out_dir
-        (out_dir / "snapshots").mkdir(parents=True, exist_ok=True)
-        policy = self.checkpoint_policy(out_dir, text)
+        self.out_dir = self.engine.output_folder(out_dir)  # on MPI ranks other than 0: the run's scratch folder
+        (self.out_dir / "snapshots").mkdir(parents=True, exist_ok=True)
+        policy = self.checkpoint_policy(self.out_dir, text)
         from fdem.experiments import triaxial_figures
 
         return self.engine.run(out_dir, self.stages(), self.history_every, self.field_every, observers=list(observers),
@@ -528,31 +518,27 @@ def add_parser(sub, common) -> None:
 
 
 def _command(args) -> int:
-    from fdem.cli import report_energies
-
-    sets = list(args.set) + ([f"triaxial.sample={str(args.sample)!r}".replace("'", '"')] if args.sample else [])
     from mpi4py import MPI
 
+    from fdem.cli import report_energies
     from fdem.parallel.partition import abort_on_error
 
+    sets = list(args.set) + ([f"triaxial.sample={str(args.sample)!r}".replace("'", '"')] if args.sample else [])
     cfg = config.load(SCHEMA, args.config, sets, args.seed)
     comm = MPI.COMM_WORLD  # under mpirun -n N: the particles split over the N ranks (fdem.parallel)
-    if comm.Get_size() > 1:
-        with abort_on_error(comm):
-            test = TriaxialTest(cfg, comm=comm)
-            s = test.run(args.out, progress=False, resume=args.resume, start_from=args.start_from)
-        if comm.Get_rank() != 0:
-            return 0
-        print(f"fdem triaxial: {test.describe()}, {comm.Get_size()} MPI ranks")
-        print(report_energies(s))
-        print(f"output: {args.out}/")
+    talk = comm.Get_rank() == 0
+    with abort_on_error(comm):
+        test = TriaxialTest(cfg, comm=comm)
+        if talk:
+            ranks = f", {comm.Get_size()} MPI ranks" if comm.Get_size() > 1 else ""
+            print(f"fdem triaxial: {test.describe()}{ranks}")
+            print(f"triaxial: {test.sample_label()}; shearing at {test.eps_dot:.3g} 1/s (I = "
+                  f"{inertial_number(test.eps_dot, test.d50, cfg['material']['rho'], cfg['triaxial']['pressure']):.2g}) to "
+                  f"{100 * cfg['shear']['max_strain']:g} %, a history row every {test.history_every} steps")
+        s = test.run(args.out, progress=False if args.no_progress or not talk else None, resume=args.resume,
+                     start_from=args.start_from)
+    if not talk:
         return 0
-    test = TriaxialTest(cfg)
-    print(f"fdem triaxial: {test.describe()}")
-    print(f"triaxial: {test.sample_label()}; shearing at {test.eps_dot:.3g} 1/s (I = "
-          f"{inertial_number(test.eps_dot, test.d50, cfg['material']['rho'], cfg['triaxial']['pressure']):.2g}) to "
-          f"{100 * cfg['shear']['max_strain']:g} %, a history row every {test.history_every} steps")
-    s = test.run(args.out, progress=False if args.no_progress else None, resume=args.resume, start_from=args.start_from)
     print(report_energies(s))
     print(f"triaxial: consolidated at e = {s['void_ratio_consolidated']:.4f}; q_peak {s['q_peak_Pa'] / 1e6:.3f} MPa at eps_a "
           f"{100 * s['eps_a_peak']:.2f} %, phi_p {s['phi_p_deg']:.1f} deg, eps_v at the end {100 * s['eps_v_end']:.2f} %, "

@@ -9,8 +9,8 @@ forces several ranks add to a shared object (a membrane node, a platen) are summ
 C++, so that the positions are bitwise those of one process; the ranks' shares of the energies
 and counts are summed here in rank order (reproducible for a given rank count).
 
-    part = Partition.of(particles, comm, weights)   # comm: an mpi4py communicator
-    run = Run(model, terms, ..., partition=part)    # each term distributes itself (Term.distribute)
+    run = Run(model, terms, ..., comm=comm)   # comm: an mpi4py communicator; the Run makes
+                                              # Partition.of(particles, comm), each term distributes itself
 """
 
 from __future__ import annotations

@@ -131,21 +131,30 @@ def build_bulk_model(particles: ParticleMesh, degree: int, material: dict, broke
     return _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity)
 
 
-def _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity) -> BulkModel:
-    degree = layout.degree
-    dphi, w = reference_element.basis_gradients(degree)
+def _block(layout, cell_nodes: np.ndarray, material: dict):
+    """A C++ bulk block of the tets cell_nodes on all the layout's nodes, with the material."""
+    dphi, w = reference_element.basis_gradients(layout.degree)
     try:
-        bulk = _kernels.bulk.Elements(layout.cell_nodes, layout.X, dphi, w)
+        blk = _kernels.bulk.Elements(np.ascontiguousarray(cell_nodes), layout.X, dphi, w)
     except ValueError as e:
         raise ConfigError(str(e)) from None
     mu, lam = lame(material["E"], material["nu"])
-    n = bulk.n_cells
-    bulk.set_material(LAWS[material["law"]], np.full(n, mu), np.full(n, lam))
+    blk.set_material(LAWS[material["law"]], np.full(blk.n_cells, mu), np.full(blk.n_cells, lam))
+    return blk
+
+
+def _viscosity(model: BulkModel) -> np.ndarray:
+    """Per-cell coefficient of the linear bulk viscosity: b1 rho c_d L_e."""
+    m = model.material
+    return model.bulk_viscosity * m["rho"] * dilatational_wave_speed(m["E"], m["nu"], m["rho"]) * model.element_length()
+
+
+def _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity) -> BulkModel:
+    bulk = _block(layout, layout.cell_nodes, material)
     omega2 = bulk.element_omega2(np.ascontiguousarray(element_mass))
     model = BulkModel(particles, layout, mass, element_mass, bulk, material, omega2, bulk_viscosity)
     if bulk_viscosity > 0:
-        cd = dilatational_wave_speed(material["E"], material["nu"], material["rho"])
-        bulk.set_viscosity(bulk_viscosity * material["rho"] * cd * model.element_length())
+        bulk.set_viscosity(_viscosity(model))
     return model
 
 
@@ -273,15 +282,9 @@ def block_of_cells(model: BulkModel, cells: np.ndarray):
     """A C++ bulk block of some cells of the model (mask), on all its nodes: the same tets, law,
     material and viscosity as the model's block has for them."""
     cells = np.asarray(cells, dtype=bool)
-    lay = model.layout
-    dphi, w = reference_element.basis_gradients(lay.degree)
-    blk = _kernels.bulk.Elements(np.ascontiguousarray(lay.cell_nodes[cells]), lay.X, dphi, w)
-    mu, lam = lame(model.material["E"], model.material["nu"])
-    n = blk.n_cells
-    blk.set_material(LAWS[model.material["law"]], np.full(n, mu), np.full(n, lam))
+    blk = _block(model.layout, model.layout.cell_nodes[cells], model.material)
     if model.bulk_viscosity > 0:
-        cd = dilatational_wave_speed(model.material["E"], model.material["nu"], model.material["rho"])
-        blk.set_viscosity(model.bulk_viscosity * model.material["rho"] * cd * model.element_length()[cells])
+        blk.set_viscosity(np.ascontiguousarray(_viscosity(model)[cells]))
     return blk
 
 

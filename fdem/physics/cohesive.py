@@ -207,11 +207,7 @@ class CohesiveModel(Term):
         if self.inputs is None:
             raise ConfigError("cohesive: this model was not built by build_cohesive; it cannot be split over MPI ranks")
         keep = np.flatnonzero(partition.cell_owner[self.cells[:, 0]] == partition.rank)
-        i = self.inputs
-        elements = _kernels.cohesive.Elements(np.ascontiguousarray(i["cie_nodes"][keep]), i["X"], i["shared"],
-                                              ft=np.ascontiguousarray(self.ft[keep]), c=np.ascontiguousarray(self.c[keep]),
-                                              GIc=np.ascontiguousarray(i["GIc"][keep]), GIIc=np.ascontiguousarray(i["GIIc"][keep]))
-        local = replace(self, elements=elements, cells=np.ascontiguousarray(self.cells[keep]), ft=self.ft[keep], c=self.c[keep],
+        local = replace(self, elements=_elements(self.inputs, keep), cells=np.ascontiguousarray(self.cells[keep]), ft=self.ft[keep], c=self.c[keep],
                         local_facets=None if self.local_facets is None else self.local_facets[keep],
                         global_index=keep.astype(np.int32), inputs=None)
         partition.cohesive = local
@@ -284,21 +280,27 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
     shared = kernel_params(_kernels.cohesive.Params(), kn=kn, ks=ks, tan_phi_i=math.tan(phi_i),
                            tan_phi_f=math.tan(math.radians(params["phi_f_deg"])), law=MIXED_MODE_LAWS[params["mixed_mode"]],
                            beta=params["beta"], eta=params["eta"])
+    inputs = {"cie_nodes": np.ascontiguousarray(cie_nodes, dtype=np.int32), "X": np.ascontiguousarray(X, dtype=np.float64),
+              "shared": shared, "ft": np.ascontiguousarray(ft, dtype=float), "c": np.ascontiguousarray(c, dtype=float),
+              "GIc": np.broadcast_to(np.asarray(GIc, dtype=float), (n,)).copy(),
+              "GIIc": np.broadcast_to(np.asarray(GIIc, dtype=float), (n,)).copy()}
+    return CohesiveModel(elements=_elements(inputs), cells=np.ascontiguousarray(cie_cells, dtype=np.int32), l_e=float(l_e),
+                         kn=kn, ks=ks, alpha=float(params["alpha"]), ft=np.asarray(ft), c=c, truncated=truncated, inputs=inputs)
+
+
+def _elements(inputs: dict, keep=None):
+    """The C++ CIEs from build_cohesive's inputs (the rows `keep` only, if given)."""
+    rows = (lambda a: a) if keep is None else (lambda a: np.ascontiguousarray(a[keep]))
     try:
-        elements = _kernels.cohesive.Elements(
-            np.ascontiguousarray(cie_nodes, dtype=np.int32), np.ascontiguousarray(X, dtype=np.float64), shared,
-            ft=ft, c=c, GIc=GIc, GIIc=GIIc)
+        return _kernels.cohesive.Elements(rows(inputs["cie_nodes"]), inputs["X"], inputs["shared"], ft=rows(inputs["ft"]),
+                                          c=rows(inputs["c"]), GIc=rows(inputs["GIc"]), GIIc=rows(inputs["GIIc"]))
     except ValueError as e:
         hint = ""
         if "snap-back" in str(e):
-            hint = (f"; here k_n = alpha E / l_e = {kn:.3e} Pa/m, k_s = {ks:.3e} Pa/m: raise cohesive.alpha or "
+            sh = inputs["shared"]
+            hint = (f"; here k_n = alpha E / l_e = {sh.kn:.3e} Pa/m, k_s = {sh.ks:.3e} Pa/m: raise cohesive.alpha or "
                     "the fracture energies, or lower the strengths")
         raise ConfigError(f"cohesive: {e}{hint}") from None
-    return CohesiveModel(elements=elements, cells=np.ascontiguousarray(cie_cells, dtype=np.int32), l_e=float(l_e),
-                         kn=kn, ks=ks, alpha=float(params["alpha"]), ft=np.asarray(ft), c=c, truncated=truncated,
-                         inputs={"cie_nodes": np.ascontiguousarray(cie_nodes, dtype=np.int32), "X": np.ascontiguousarray(X, dtype=np.float64),
-                                 "shared": shared, "GIc": np.broadcast_to(np.asarray(GIc, dtype=float), (n,)).copy(),
-                                 "GIIc": np.broadcast_to(np.asarray(GIIc, dtype=float), (n,)).copy()})
 
 
 # A strength truncated to the snap-back limit sits this far below it (relative), so that the

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import time as wallclock
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -104,11 +105,13 @@ class Run:
     time      the config section ``time`` (dt, safety, step_estimate; missing keys: defaults);
               damping the section ``damping``
     gravity   [m/s^2]; node_sets an fdem.run.node_sets.NodeSets (or None)
+    comm      an mpi4py communicator of several ranks: the particles split over them
+              (fdem.parallel.partition, docs/parallel.md); None or one rank: one process
     """
 
     def __init__(self, model: bulk_mod.BulkModel, terms: list, *, time: dict, damping: dict,
                  gravity=(0.0, 0.0, 0.0), threads: int = 0, node_sets: NodeSets | None = None, name: str = "run",
-                 partition=None):
+                 comm=None):
         self.name = name
         self.threads = set_threads(threads)
         self.model = model
@@ -120,7 +123,11 @@ class Run:
         self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"])
         # MPI ranks (fdem.parallel): the time step above is the whole model's, the same on every
         # rank; the solver then keeps this rank's cells, and every term its own share
-        self.partition = partition if partition is not None and partition.distributed else None
+        self.partition = None
+        if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
+            from fdem.parallel.partition import Partition
+
+            self.partition = Partition.of(model.particles, comm)
         if self.partition is not None:
             part = self.partition
             part.cell_owner = part.owner[np.asarray(self.particles.particle_of_cell)]
@@ -152,6 +159,7 @@ class Run:
             node_sets.apply(self.solver, 0.0)
         self.solver.initialise()
         self._joined = None
+        self._scratch: dict[str, Path] = {}  # MPI ranks other than 0: out_dir -> scratch folder (output_folder)
         self.rows: list[dict] = []
         self.stop_reason = ""
         self._end_stage = False
@@ -182,14 +190,9 @@ class Run:
                                                 phi_f_deg=cfg["cohesive"]["phi_f_deg"] if "cohesive" in cfg else 30.0)
             platens = contact.platens
         sets = NodeSets(model.layout.X, cfg.get("boundary", {}))
-        partition = None
-        if comm is not None and comm.Get_size() > 1:
-            from fdem.parallel.partition import Partition
-
-            partition = Partition.of(particles, comm)
         return cls(model, [cohesive, contact, platens], time=cfg["time"], damping=damping,
                    gravity=cfg.get("loading", {}).get("gravity", (0.0, 0.0, 0.0)), threads=cfg["run"]["threads"],
-                   node_sets=sets, name=name, partition=partition)
+                   node_sets=sets, name=name, comm=comm)
 
     def term(self, name: str):
         """The term of that name, or None."""
@@ -406,13 +409,9 @@ class Run:
 
         checkpoints: an fdem.run.checkpoint.Policy (None: no checkpoints); resume: a Checkpoint
         of this run (fdem.run.checkpoint.read) to continue from, bitwise as if never stopped."""
-        scratch = None
-        if self.partition is not None:  # MPI ranks: rank 0 writes the folder, the others a scratch copy
-            if self.partition.rank != 0:
-                import tempfile
-
-                scratch = out_dir = tempfile.mkdtemp(prefix=f"fdem-rank{self.partition.rank}-")
-        folder = output.RunFolder(out_dir)
+        path = self.output_folder(out_dir)
+        scratch = path if path != Path(out_dir) else None
+        folder = output.RunFolder(path)
         (folder.path / "config.toml").write_text(config_text or "")
         try:
             summary = self._run(folder, stages, history_every, field_every, observers, progress, finalize, command, title,
@@ -428,9 +427,22 @@ class Run:
                 import shutil
 
                 shutil.rmtree(scratch, ignore_errors=True)
+                self._scratch.pop(str(out_dir), None)
         if scratch is None:
             folder.finish(summary)
         return summary
+
+    def output_folder(self, out_dir) -> Path:
+        """The folder this process writes a run into: out_dir; on an MPI rank other than 0 a
+        scratch folder instead, the same one for the same out_dir (an experiment puts its own
+        files beside the run's), removed when run() ends: rank 0 writes the results."""
+        if self.partition is None or self.partition.rank == 0:
+            return Path(out_dir)
+        if str(out_dir) not in self._scratch:
+            import tempfile
+
+            self._scratch[str(out_dir)] = Path(tempfile.mkdtemp(prefix=f"fdem-rank{self.partition.rank}-"))
+        return self._scratch[str(out_dir)]
 
     def _run(self, folder, stages, history_every, field_every, observers, progress, finalize, command, title,
              checkpoints=None, resume=None) -> dict:

@@ -1,9 +1,9 @@
 // fdem::parallel::Communicator — every MPI call of a distributed run, in one place (the MPI
 // communicator of the run: mpi4py's, handed over by its Fortran handle). A run whose
 // communicator has one rank makes no MPI call at all.
-// Determinism: sums over ranks are taken in rank order from the gathered values, so every rank
-// gets the same doubles and a run is reproducible for a given rank count; max and "any" are
-// exact. Doc: docs/parallel.md.
+// Determinism: sums over the ranks are exact (core::ExactSum: integers), maxima are exact, and
+// gathers keep rank order: every rank gets the same bits, whatever the rank count. Doc:
+// docs/parallel.md.
 #pragma once
 // the C API only (Open MPI's deprecated C++ bindings need their own library)
 #ifndef OMPI_SKIP_MPICXX
@@ -51,35 +51,10 @@ class Communicator {
   int size() const { return size_; }
   bool serial() const { return size_ == 1; }
 
-  /// True on every rank if it is true on some rank.
-  bool any(bool b) const {
-    if (serial()) return b;
-    int v = b ? 1 : 0, out = 0;
-    check(MPI_Allreduce(&v, &out, 1, MPI_INT, MPI_MAX, comm_), "allreduce");
-    return out != 0;
-  }
-  double max(double v) const {
-    if (serial()) return v;
-    double out = v;
-    check(MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, comm_), "allreduce");
-    return out;
-  }
   /// Element-wise largest of v[0..n) over the ranks, in place (one reduction).
   void max(double* v, int n) const {
     if (serial() || n == 0) return;
     check(MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_DOUBLE, MPI_MAX, comm_), "allreduce");
-  }
-
-  /// Element-wise sum of v over the ranks, added in rank order: the same doubles on every rank.
-  void sum_in_rank_order(double* v, int n) const {
-    if (serial() || n == 0) return;
-    std::vector<double> all(static_cast<std::size_t>(n) * static_cast<std::size_t>(size_));
-    check(MPI_Allgather(v, n, MPI_DOUBLE, all.data(), n, MPI_DOUBLE, comm_), "allgather");
-    for (int i = 0; i < n; ++i) {
-      double s = 0.0;
-      for (int r = 0; r < size_; ++r) s += all[static_cast<std::size_t>(r) * static_cast<std::size_t>(n) + static_cast<std::size_t>(i)];
-      v[i] = s;
-    }
   }
 
   /// Element-wise exact sum of a[0..n) over the ranks (core::ExactSum: the same bits as one
@@ -159,9 +134,6 @@ class Communicator {
     check(MPI_Waitall(static_cast<int>(req.size()), req.data(), MPI_STATUSES_IGNORE), "waitall");
   }
 
-  void barrier() const {
-    if (!serial()) check(MPI_Barrier(comm_), "barrier");
-  }
 
  private:
   MPI_Comm comm_ = MPI_COMM_SELF;

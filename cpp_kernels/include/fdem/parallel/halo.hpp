@@ -63,12 +63,6 @@ class NodeHalo {
     for (const auto& r : recv_) n += r.size();
     return n;
   }
-  std::size_t n_sent() const {
-    std::size_t n = 0;
-    for (const auto& s : send_) n += s.size();
-    return n;
-  }
-  const std::vector<int>& neighbours() const { return ranks_; }
 
  private:
   static constexpr int kTag = 7301;
