@@ -7,10 +7,14 @@ back instead of recomputed, so an interrupted campaign resumes where it stopped.
 writes strengths.csv (sigma = F/d^2, Eq. 13), weibull.json (Eq. 15-16 fit, KS test, size effect
 of Eq. 14) and weibull.png (the paper's Fig. 4).
 
-Mesh size at other diameters: mesh.h stays the same (a material with a fixed flaw spacing), so
-a larger particle has more CIEs and the weakest-link effect that Eq. (14) describes is sampled;
-the strengths of the CIEs are drawn per run from its seed. (Scaling h with d would give meshes
-equal up to scale, the same strengths at every size for a seed, and no weakest-link effect.)
+Mesh size at other diameters (mesh_scaling, `--mesh-scaling`):
+- "fixed" (default): mesh.h stays the same (a material with a fixed flaw spacing), so a larger
+  particle has more CIEs and the weakest-link effect that Eq. (14) describes is sampled; the
+  strengths of the CIEs are drawn per run from its seed.
+- "similar": h = mesh.h d / mesh.diameter, meshes equal up to scale, so that a change of strength
+  with d is not a change of the mesh. With independent CIE strengths a seed then gives the same
+  strengths at every size; a size effect comes from a length of the material: the correlation
+  length of the strength field (cohesive.correlation_length) and the fracture energies.
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ from fdem.run.output import write_json
 from fdem.campaigns import sweep
 from fdem.campaigns.sweep import SingleRank  # noqa: F401  (public: a stand-in communicator)
 
+MESH_SCALINGS = ("fixed", "similar")
+
 CSV_COLUMNS = ["diameter_m", "run", "seed", "peak_force_N", "platen_distance_m", "sigma_Pa", "disp_at_peak_m",
                "n_broken", "n_fragments", "largest_fragment_fraction", "energy_residual", "failed", "wall_s"]
 def diameter_folder(d: float) -> str:
@@ -45,7 +51,9 @@ def run_folder(out_dir: str | Path, d: float, i: int) -> Path:
     return Path(out_dir) / diameter_folder(d) / f"run_{i:04d}"
 
 
-def _check_inputs(runs: int, diameters: list[float]) -> None:
+def _check_inputs(runs: int, diameters: list[float], mesh_scaling: str = "fixed") -> None:
+    if mesh_scaling not in MESH_SCALINGS:
+        raise ConfigError(f"--mesh-scaling must be one of {', '.join(MESH_SCALINGS)}, got {mesh_scaling!r}")
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 3:
         raise ConfigError(f"--runs must be an integer >= 3 (a Weibull fit needs at least 3 strengths; "
                           f"the paper uses >= 30), got {runs!r}")
@@ -61,10 +69,17 @@ def _check_inputs(runs: int, diameters: list[float]) -> None:
                           "(0.1 mm resolution)")
 
 
-def _job_config(base_cfg: dict, d: float, i: int) -> dict:
+def mesh_size(base_cfg: dict, d: float, mesh_scaling: str) -> float:
+    """mesh.h of the runs at diameter d [m]: the base h ("fixed") or scaled with d ("similar")."""
+    h = float(base_cfg["mesh"]["h"])
+    return h * float(d) / float(base_cfg["mesh"]["diameter"]) if mesh_scaling == "similar" else h
+
+
+def _job_config(base_cfg: dict, d: float, i: int, mesh_scaling: str = "fixed") -> dict:
     cfg = copy.deepcopy(base_cfg)
     cfg["run"]["seed"] = base_cfg["run"]["seed"] + i
     cfg["mesh"]["diameter"] = float(d)
+    cfg["mesh"]["h"] = mesh_size(base_cfg, d, mesh_scaling)
     return cfg
 
 
@@ -202,7 +217,7 @@ def _plot(path: Path, per_d: list[dict], sigmas: dict[float, list[float]], size_
 
 
 def _collect(out_dir: Path, records: list[dict], diameters: list[float], base_d: float, runs: int, size: int,
-             wall_s: float) -> dict:
+             wall_s: float, mesh_h: dict[float, float], mesh_scaling: str) -> dict:
     """Rank 0: strengths.csv, weibull.png and (last) weibull.json from the job records."""
     records = sorted(records, key=lambda r: (r["diameter_m"], r["run"]))
     done = [r for r in records if r["status"] in ("ok", "unbroken")]
@@ -215,7 +230,7 @@ def _collect(out_dir: Path, records: list[dict], diameters: list[float], base_d:
 
     sigmas = {float(d): [_sigma(r["summary"]) for r in records if r["status"] == "ok" and r["diameter_m"] == d]
               for d in sorted(diameters)}
-    per_d = [_fit_diameter(d, s) for d, s in sigmas.items()]
+    per_d = [{**_fit_diameter(d, s), "mesh_h_m": mesh_h[d]} for d, s in sigmas.items()]
     # top level: the base diameter if it is one of the campaign's, else the first given
     names = [diameter_folder(d) for d in diameters]
     top_d = float(diameters[names.index(diameter_folder(base_d))] if diameter_folder(base_d) in names else diameters[0])
@@ -236,6 +251,7 @@ def _collect(out_dir: Path, records: list[dict], diameters: list[float], base_d:
             size_eff = {"error": "the size effect needs Weibull fits at >= 2 diameters"}
         result["size_effect"] = size_eff
     result["runs"] = runs
+    result["mesh_scaling"] = mesh_scaling
     result["failed_runs"] = [{k: r[k] for k in ("diameter_m", "run", "seed", "error")}
                              for r in records if r["status"] == "error"]
     result["unbroken_runs"] = [{"diameter_m": r["diameter_m"], "run": r["run"], "seed": r["seed"],
@@ -272,9 +288,10 @@ def _print(line: str) -> None:
 
 def run_campaign(base_cfg: dict, out_dir: str | Path, runs: int = 30, diameters: list[float] | None = None,
                  comm=None, crush: Callable | None = None, log: Callable = _print,
-                 progress: bool | None = False) -> dict:
+                 progress: bool | None = False, mesh_scaling: str = "fixed") -> dict:
     """Monte Carlo crushing campaign over `runs` seeds (base seed + i) at each diameter [m];
-    returns the weibull.json dict on rank 0, {} on the other ranks.
+    returns the weibull.json dict on rank 0, {} on the other ranks. mesh_scaling: "fixed" or
+    "similar" (the module's docstring). A run folder holding another seed or mesh size is rerun.
 
     `crush(cfg, folder, progress) -> summary` runs one test (default fdem.crushing.run_crush);
     `comm` is an mpi4py communicator (default COMM_WORLD); jobs j go to rank j % size.
@@ -282,7 +299,7 @@ def run_campaign(base_cfg: dict, out_dir: str | Path, runs: int = 30, diameters:
     t0 = time.perf_counter()
     base_d = float(base_cfg["mesh"]["diameter"])
     diameters = [float(d) for d in (diameters if diameters is not None else [base_d])]
-    _check_inputs(runs, diameters)
+    _check_inputs(runs, diameters, mesh_scaling)
     if crush is None:
         from fdem.experiments.crushing import run_crush as crush  # lazy: the campaign module imports without it
     comm = comm if comm is not None else sweep.default_comm()
@@ -296,7 +313,9 @@ def run_campaign(base_cfg: dict, out_dir: str | Path, runs: int = 30, diameters:
     jobs = []
     for d in diameters:
         for i in range(runs):
-            job = sweep.Job(f"{diameter_folder(d)}/run_{i:04d}", _job_config(base_cfg, d, i), {"seed": base_cfg["run"]["seed"] + i})
+            cfg = _job_config(base_cfg, d, i, mesh_scaling)
+            job = sweep.Job(f"{diameter_folder(d)}/run_{i:04d}", cfg,
+                            {"seed": cfg["run"]["seed"], "mesh_h_m": cfg["mesh"]["h"]})
             where[job.name] = (d, i)
             jobs.append(job)
     records = sweep.run_jobs(jobs, out, crush, comm, progress,
@@ -305,7 +324,7 @@ def run_campaign(base_cfg: dict, out_dir: str | Path, runs: int = 30, diameters:
         return {}
     records = [_classify(r, *where[r["name"]]) for r in records]
     result = _collect(out, records, diameters, base_d, runs, size,
-                      time.perf_counter() - t0)
+                      time.perf_counter() - t0, {d: mesh_size(base_cfg, d, mesh_scaling) for d in diameters}, mesh_scaling)
     if result.get("m") is not None:
         log(f"Weibull fit at d = {result['diameter_m'] * 1e3:.1f} mm: m = {result['m']:.3f}, "
             f"sigma_0 = {result['sigma0_Pa'] / 1e6:.4g} MPa, KS p = {result['ks_p']:.3f} (n = {result['n']}; "
@@ -329,7 +348,10 @@ def add_parser(subparsers, common=None) -> argparse.ArgumentParser:
     p.add_argument("config", nargs="?", help="TOML configuration file (defaults apply without one)")
     p.add_argument("--runs", type=int, default=30, help="runs per diameter, >= 3 (paper: >= 30; default 30)")
     p.add_argument("--diameters", type=float, nargs="+", default=None, metavar="D",
-                   help="particle diameters [m] (default: mesh.diameter of the config); mesh.h stays the same")
+                   help="particle diameters [m] (default: mesh.diameter of the config)")
+    p.add_argument("--mesh-scaling", choices=MESH_SCALINGS, default="fixed",
+                   help="mesh.h at other diameters: 'fixed' (the same h: a fixed flaw spacing, default) or "
+                        "'similar' (h scaled with d: meshes equal up to scale)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value (TOML syntax), repeatable")
     p.add_argument("--seed", type=int, default=None, help="base random seed (run.seed); run i uses seed + i")
@@ -343,13 +365,13 @@ def add_parser(subparsers, common=None) -> argparse.ArgumentParser:
 def cmd_weibull(args) -> int:
     """fdem weibull: load the config, run the campaign, print where the results are."""
     diameters = args.diameters
-    _check_inputs(args.runs, diameters if diameters is not None else [1.0])  # before any work
+    _check_inputs(args.runs, diameters if diameters is not None else [1.0], args.mesh_scaling)  # before any work
     overrides = list(args.set) + ([f"run.threads={args.threads}"] if args.threads is not None else [])
     from fdem.experiments.crushing import CRUSH
 
     cfg = config.load(CRUSH, args.config, overrides, args.seed)
     result = run_campaign(cfg, args.out, runs=args.runs, diameters=diameters,
-                          progress=False if args.no_progress else None)
+                          progress=False if args.no_progress else None, mesh_scaling=args.mesh_scaling)
     if result:  # rank 0
         print(f"output: {args.out}/ (strengths.csv, weibull.json, weibull.png, config.toml, "
               f"{diameter_folder(result['diameter_m'])}/run_NNNN/)")

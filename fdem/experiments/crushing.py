@@ -244,6 +244,7 @@ class CrushRun:
             "Ek_over_W_at_peak": ek_peak,
             "bottom_force_at_peak_N": float(bottom[i_peak]) if i_peak >= 0 else math.nan,
             "seed": self.user_cfg["run"]["seed"],
+            "mesh_h_m": float(self.cfg["mesh"]["h"]),
             **self.crack_orientation(broken, labels, volume),
         })
         stages = self.stages(force, travel, i_peak)

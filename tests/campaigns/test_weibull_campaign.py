@@ -67,7 +67,8 @@ class FakeCrush:
         summary = {"peak_force_N": sigma * d**2, "platen_distance_at_peak_m": d, "disp_at_peak_m": 0.01 * d,
                    "n_broken": 40 + seed, "n_fragments": 2 + seed % 3, "fragment_volume_fractions": [0.6, 0.3, 0.1],
                    "energy_residual": 1e-3, "failed": seed not in self.unbroken, "steps": 1000,
-                   "wall_s": 0.001 * (seed + 1), "seed": seed, "threads": cfg["run"]["threads"], "h": cfg["mesh"]["h"]}
+                   "wall_s": 0.001 * (seed + 1), "seed": seed, "threads": cfg["run"]["threads"], "h": cfg["mesh"]["h"],
+                   "mesh_h_m": cfg["mesh"]["h"]}
         tmp = folder / "summary.json.partial"
         tmp.write_text(json.dumps(summary))
         os.replace(tmp, folder / "summary.json")  # last, atomically
@@ -85,7 +86,7 @@ def campaign_run(out, fake, runs=30, diameters=None, cfg=None, log=None) -> dict
                                  comm=campaign.SingleRank(), crush=fake, log=lines.append)
 
 
-PER_DIAMETER_KEYS = {"diameter_m", "m", "sigma0_Pa", "r2", "ks_D", "ks_p", "ks_rejected_at_0.05", "n",
+PER_DIAMETER_KEYS = {"diameter_m", "mesh_h_m", "m", "sigma0_Pa", "r2", "ks_D", "ks_p", "ks_rejected_at_0.05", "n",
                      "mean_sigma_Pa", "cov_sigma"}
 
 
@@ -222,6 +223,27 @@ def test_size_effect_recovers_the_slope_of_eq_14(tmp_path):
         assert [x["seed"] for x in s] == list(range(runs))
         assert all(x["h"] == pytest.approx(0.01, rel=1e-12) for x in s)
     assert (out / "weibull.png").stat().st_size > 10_000
+
+
+def test_similar_meshes_scale_h_with_d_and_a_changed_mesh_size_is_rerun(tmp_path):
+    out = tmp_path / "camp"
+    fake = FakeCrush()
+    campaign_run(out, fake, runs=5, diameters=[0.03, 0.06])  # fixed: h = 0.01 at both sizes
+    assert sorted(set(fake.calls)) == [(d, s) for d in (0.03, 0.06) for s in range(5)]
+    fake.calls.clear()
+    lines = []
+    res = campaign.run_campaign(base_cfg(), out, runs=5, diameters=[0.03, 0.06], comm=campaign.SingleRank(),
+                                crush=fake, log=lines.append, mesh_scaling="similar")
+    # at the base diameter the mesh is the same (read back); at 30 mm h halves: every run again
+    assert fake.calls == [(0.03, s) for s in range(5)]
+    assert sum("rerunning" in line for line in lines) == 5
+    assert res["mesh_scaling"] == "similar"
+    assert [r["mesh_h_m"] for r in res["per_diameter"]] == pytest.approx([0.005, 0.01], rel=1e-12)
+    for d, h in ((0.03, 0.005), (0.06, 0.01)):
+        s = [json.loads(p.read_text()) for p in sorted((out / campaign.diameter_folder(d)).glob("run_*/summary.json"))]
+        assert [x["h"] for x in s] == pytest.approx([h] * 5, rel=1e-12)
+    with pytest.raises(ConfigError, match="--mesh-scaling must be one of fixed, similar"):
+        campaign.run_campaign(base_cfg(), out, runs=5, crush=fake, mesh_scaling="scaled")
 
 
 MPI_SCRIPT = """
