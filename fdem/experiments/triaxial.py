@@ -46,6 +46,7 @@ from fdem.experiments.crushing import CALIBRATED, WHY_CALIBRATED
 from fdem.physics import bulk as bulk_mod
 from fdem.physics import contact as contact_mod
 from fdem.physics import membrane as membrane_mod
+from fdem.physics import platens as platens_mod
 from fdem.physics.bulk import MATERIAL
 from fdem.physics.cohesive import COHESIVE
 from fdem.physics.contact import CONTACT
@@ -119,11 +120,24 @@ TRIAXIAL = Section({
                                 nonnegative, "issue 12: every few minutes"),
 }, doc="The triaxial test's set-up and consolidation (fdem.experiments.triaxial).", validate=_check_triaxial)
 
+def _check_shear(sh: dict, cfg: dict) -> None:
+    if 0.0 < sh["start_strain"] < sh["ramp_strain"]:
+        raise ConfigError(f"shear.start_strain = {sh['start_strain']:g} is shorter than its smooth start "
+                          f"(shear.ramp_strain = {sh['ramp_strain']:g}): give 0 or at least ramp_strain")
+    if sh["start_strain"] >= sh["max_strain"]:
+        raise ConfigError(f"shear.start_strain = {sh['start_strain']:g} must be below shear.max_strain = {sh['max_strain']:g}")
+
+
 SHEAR = Section({
     "inertial_number": Param(1e-2, "-", "inertial number I = eps_dot d50 sqrt(rho / p) of the shearing (sets the rate)", positive,
                              "triaxial-notes: the paper's implied I ~ 1e-2; quasi-static below ~1e-3 (GDR MiDi 2004)"),
     "strain_rate": Param(0.0, "1/s", "axial strain rate; 0 = from the inertial number", nonnegative),
     "ramp_strain": Param(5e-4, "-", "the platen speed rises smoothly over about this axial strain", nonnegative, "ours"),
+    "start_strain": Param(0.0, "-", "axial strain sheared first at start_rate_factor x the rate (a quasi-static start, where "
+                          "E_i is measured over eps_a <= 0.1 %); 0 = none", nonnegative,
+                          "ours: at I ~ 1e-2 the start-up wave spans ~0.5 % strain (docs/triaxial.md)"),
+    "start_rate_factor": Param(0.1, "-", "strain rate of the start over the shearing rate", interval(0.0, 1.0, False, True),
+                               "ours"),
     "max_strain": Param(0.16, "-", "shear to this axial strain", interval(0.0, 1.0, True, True), "paper Sect. 4.2: ~16 %"),
     "history_strain": Param(2e-4, "-", "a history row every this much axial strain (also during consolidation, in time)", positive,
                             "ours: 800 rows to 16 %"),
@@ -131,7 +145,7 @@ SHEAR = Section({
     "damping": Param(0.0, "1/s", "mass-proportional damping while shearing", nonnegative, "paper Sect. 5.4: damping coefficient 0"),
     "snapshot_strains": Param([0.0, 0.04, 0.08, 0.12, 0.16], "-", "axial strains of the deformed-sample pictures (Figs. 7-9)",
                               any_length=True),
-}, doc="The shearing stage of the triaxial test (fdem.experiments.triaxial).")
+}, doc="The shearing stage of the triaxial test (fdem.experiments.triaxial).", validate=_check_shear)
 
 WHY_CONTACT = "fdem triaxial: the particles and platens act through the contact"
 SCHEMA = Schema({
@@ -246,9 +260,36 @@ class TriaxialTest:
         self.setup_wall_s = wallclock.perf_counter() - t0
         # experiment state (checkpointed)
         self.state = {"stage": 0, "h_install": z_hi - z_lo, "V_install": None, "h0": None, "V0": None, "shear_start_t": None,
-                      "velocity": None, "ramp": None, "n_broken_surface": 0, "consolidated": None, "snapshots": [],
+                      "velocity": None, "ramp": None, "phases": None, "n_broken_surface": 0, "consolidated": None, "snapshots": [],
                       "ring_z": None}
         self.out_dir: Path | None = None
+
+    # --- the shearing rate ----------------------------------------------------------------------
+    def shear_phases(self) -> list[tuple[float, float, float]]:
+        """The top platen's speed while shearing, as platens.phased_path phases (ramp, speed,
+        hold): with shear.start_strain, a start at start_rate_factor x the rate up to that strain,
+        then a smooth rise to the rate; else the smooth rise alone."""
+        sh, h0, r = self.cfg["shear"], self.state["h0"], self.eps_dot
+        if sh["start_strain"] <= 0:
+            return [(sh["ramp_strain"] / r, r * h0, math.inf)]
+        rs = sh["start_rate_factor"] * r
+        # the first ramp covers half its strain at the start rate: hold until start_strain
+        return [(sh["ramp_strain"] / rs, rs * h0, (sh["start_strain"] - 0.5 * sh["ramp_strain"]) / rs),
+                (sh["ramp_strain"] / r, r * h0, math.inf)]
+
+    def shear_rate(self, t: float) -> float:
+        """The axial strain rate [1/s] of the top platen at time t while shearing (over h0)."""
+        tau = t - self.state["shear_start_t"]
+        phases = self.state.get("phases") or self.shear_phases()  # a checkpoint of before the phases: one phase
+        return platens_mod.phased_speed([tuple(p) for p in phases], tau) / self.state["h0"] if tau > 0 else 0.0
+
+    def shear_duration(self) -> float:
+        """Time from the start of shearing to shear.max_strain [s] (an upper bound within one ramp)."""
+        sh, r = self.cfg["shear"], self.eps_dot
+        if sh["start_strain"] <= 0:
+            return (sh["max_strain"] + sh["ramp_strain"]) / r
+        rs = sh["start_rate_factor"] * r
+        return (sh["start_strain"] + 0.5 * sh["ramp_strain"]) / rs + (sh["max_strain"] - sh["start_strain"] + sh["ramp_strain"]) / r
 
     # --- geometry and measurements ------------------------------------------------------------
     def platen_z(self, name: str) -> float:
@@ -289,7 +330,7 @@ class TriaxialTest:
         eps_v = (st["V0"] - V) / st["V0"] if shear else 0.0
         q = s1 - p_cell
         p_mean = (s1 + 2 * p_cell) / 3
-        eps_dot = self.eps_dot if shear else 0.0
+        eps_dot = self.shear_rate(self.solver.time) if shear else 0.0
         return {"stage": st["stage"], "eps_a": eps_a, "eps_v": eps_v, "eps_a_consolidation": (h_i - H) / h_i,
                 "eps_v_consolidation": (V_i - V) / V_i, "height_m": H, "volume_m3": V, "area_m2": A,
                 "void_ratio": (V - self.sample.solid_volume) / self.sample.solid_volume,
@@ -381,8 +422,12 @@ class TriaxialTest:
             self.state["V0"] = self.volume()[0]
             v = self.eps_dot * self.state["h0"]
             ramp = sh["ramp_strain"] / self.eps_dot
-            self.state.update({"velocity": v, "ramp": ramp, "shear_start_t": run.solver.time})
-            self.platens.move("top", run.solver.time, [0.0, 0.0, -v], ramp=ramp)
+            phases = self.shear_phases()
+            self.state.update({"velocity": v, "ramp": ramp, "shear_start_t": run.solver.time, "phases": [list(p) for p in phases]})
+            if sh["start_strain"] > 0:
+                self.platens.move_phased("top", run.solver.time, [0.0, 0.0, -1.0], phases)
+            else:  # the one-phase path as before (the same table, bitwise)
+                self.platens.move("top", run.solver.time, [0.0, 0.0, -v], ramp=ramp)
 
         def shear_check(run):
             folded(run)
@@ -394,7 +439,7 @@ class TriaxialTest:
                     run.end_stage("maximum axial strain")
 
         max_consol = int(math.ceil(t["consolidation_max_time"] / dt))
-        T_shear = sh["max_strain"] / self.eps_dot + sh["ramp_strain"] / self.eps_dot
+        T_shear = self.shear_duration()
         return [Stage(CONSOLIDATE, max_steps=max_consol, enter=consolidate_enter, exit=consolidate_exit,
                       actions=[Every(every, consolidate_check, "consolidate")]),
                 Stage("shear", max_steps=int(math.ceil(1.5 * T_shear / dt)) + every, enter=shear_enter,

@@ -107,6 +107,40 @@ def platen_path(velocity: np.ndarray, ramp: float, until: float, segments: int =
 
 
 
+def phased_path(direction, phases: list[tuple[float, float, float]], segments: int = 32):
+    """Displacement table (t, u, v_after) of a platen whose speed changes smoothly in phases
+    [(ramp, speed, hold), ...]: in each the speed goes from the previous phase's (0 before the
+    first) to `speed` [m/s] over `ramp` s as a + (b - a) (1 - cos(pi tau / ramp)) / 2, then stays
+    for `hold` s; the last phase's hold is infinite (the platen keeps moving along the unit vector
+    `direction`). Piecewise linear in u with `segments` pieces per ramp, exact at the nodes."""
+    d = np.asarray(direction, dtype=float)
+    ts, us = [0.0], [0.0]
+    a = 0.0
+    for k, (ramp, b, hold) in enumerate(phases):
+        t0, u0 = ts[-1], us[-1]
+        if ramp > 0:
+            for tau in np.linspace(0.0, ramp, segments + 1)[1:]:
+                ts.append(t0 + tau)
+                us.append(u0 + a * tau + 0.5 * (b - a) * (tau - ramp / math.pi * math.sin(math.pi * tau / ramp)))
+        if k < len(phases) - 1 and hold > 0:
+            ts.append(ts[-1] + hold)
+            us.append(us[-1] + b * hold)
+        a = b
+    return np.array(ts), np.array(us)[:, None] * d[None, :], a * d
+
+
+def phased_speed(phases: list[tuple[float, float, float]], tau: float) -> float:
+    """The speed [m/s] of phased_path(phases) at time tau from its start."""
+    a, t0 = 0.0, 0.0
+    for k, (ramp, b, hold) in enumerate(phases):
+        if tau < t0 + ramp:
+            return a + 0.5 * (b - a) * (1.0 - math.cos(math.pi * (tau - t0) / ramp))
+        if k == len(phases) - 1 or tau < t0 + ramp + hold:
+            return b
+        a, t0 = b, t0 + ramp + hold
+    return a
+
+
 @dataclass(eq=False)
 class Platens(Term):
     """The platens of a run (their C++ state is in the contact driver), as a term: history
@@ -150,6 +184,13 @@ class Platens(Term):
         from its displacement at the last update (or `start`)."""
         u0 = np.asarray(self.state(name)["displacement"] if start is None else start, dtype=float)
         ts, us, v_after = platen_path(np.asarray(velocity, dtype=float), ramp, math.inf)
+        self.driver.set_platen_path(self.get(name).index, t + ts, u0[None, :] + us, v_after)
+
+    def move_phased(self, name: str, t: float, direction, phases: list[tuple[float, float, float]]) -> None:
+        """From time t on, the platen moves along `direction` with the speeds of `phases`
+        (phased_path), from its displacement at the last update."""
+        u0 = np.asarray(self.state(name)["displacement"], dtype=float)
+        ts, us, v_after = phased_path(direction, phases)
         self.driver.set_platen_path(self.get(name).index, t + ts, u0[None, :] + us, v_after)
 
     def move_to(self, name: str, t: float, target, speed: float, start=None) -> float:
