@@ -119,13 +119,15 @@ def dumps(cfg: dict) -> str:
     return tomli_w.dumps(cfg)
 
 
-def differing_keys(old_toml: str, new_toml: str, ignore=frozenset()) -> list[str]:
+def differing_keys(old_toml: str, new_toml: str, ignore=frozenset(), defaults: dict | None = None) -> list[str]:
     """Dotted keys whose values differ between two configurations written by dumps(); a key in
     `ignore` (a tuple of names, e.g. ("run", "threads")) or under an ignored section (("shear",))
-    is not compared."""
+    is not compared. With `defaults` (a schema's nested defaults), a key missing on one side (a
+    parameter added since the other was written) counts as its default there."""
     old, new = _flatten(tomllib.loads(old_toml)), _flatten(tomllib.loads(new_toml))
+    dflt = _flatten(defaults) if defaults else {}
     keys = {k for k in set(old) | set(new) if not any(k[:len(i)] == i for i in ignore)}
-    return sorted(".".join(k) for k in keys if old.get(k, "<missing>") != new.get(k, "<missing>"))
+    return sorted(".".join(k) for k in keys if old.get(k, dflt.get(k, "<missing>")) != new.get(k, dflt.get(k, "<missing>")))
 
 
 def _flatten(d: dict, prefix: tuple = ()) -> dict:

@@ -273,9 +273,11 @@ class TriaxialTest:
         if sh["start_strain"] <= 0:
             return [(sh["ramp_strain"] / r, r * h0, math.inf)]
         rs = sh["start_rate_factor"] * r
-        # the first ramp covers half its strain at the start rate: hold until start_strain
-        return [(sh["ramp_strain"] / rs, rs * h0, (sh["start_strain"] - 0.5 * sh["ramp_strain"]) / rs),
-                (sh["ramp_strain"] / r, r * h0, math.inf)]
+        # the first ramp covers half its strain at the start rate: hold until start_strain; the
+        # rise to the rate takes as long as the first ramp (a jump to it would start a wave at the
+        # strains of E_50, as the start at once does at those of E_i)
+        ramp = sh["ramp_strain"] / rs
+        return [(ramp, rs * h0, (sh["start_strain"] - 0.5 * sh["ramp_strain"]) / rs), (ramp, r * h0, math.inf)]
 
     def shear_rate(self, t: float) -> float:
         """The axial strain rate [1/s] of the top platen at time t while shearing (over h0)."""
@@ -289,7 +291,7 @@ class TriaxialTest:
         if sh["start_strain"] <= 0:
             return (sh["max_strain"] + sh["ramp_strain"]) / r
         rs = sh["start_rate_factor"] * r
-        return (sh["start_strain"] + 0.5 * sh["ramp_strain"]) / rs + (sh["max_strain"] - sh["start_strain"] + sh["ramp_strain"]) / r
+        return (sh["start_strain"] + 1.5 * sh["ramp_strain"]) / rs + (sh["max_strain"] - sh["start_strain"]) / r
 
     # --- geometry and measurements ------------------------------------------------------------
     def platen_z(self, name: str) -> float:
@@ -507,7 +509,8 @@ class TriaxialTest:
         if pos.get("stage") != 1 or pos.get("started_at") is not None:
             raise ConfigError(f"{path}: not a consolidated sample (the checkpoint a run writes when its consolidation ends, "
                               f"checkpoint.after-{CONSOLIDATE}.h5)")
-        diff = config.differing_keys(ck.config_text, text, ignore={("shear",)})
+        # a parameter added to the code since, at its default, is the same setting
+        diff = config.differing_keys(ck.config_text, text, ignore={("shear",)}, defaults=SCHEMA.defaults())
         if diff:
             raise ConfigError(f"{path}: consolidated with other settings ({', '.join(diff[:6])}); a run that starts "
                               "from it may change only the [shear] section")

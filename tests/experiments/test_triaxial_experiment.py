@@ -246,19 +246,20 @@ def test_a_run_started_from_another_runs_consolidated_sample_shears_it_with_its_
 
 
 def test_a_slow_start_shears_at_its_rate_to_start_strain_then_at_the_shearing_rate(runs, tmp_path):
-    # shear.start_strain: the first 0.1 % at a quarter of the rate (where E_i is measured), then 20 1/s
+    # shear.start_strain: the first 0.1 % at a quarter of the rate (where E_i is measured), then a
+    # rise to 20 1/s as long as the first one (1e-4 s: 0.125 % of strain)
     out = tmp_path / "slow"
-    s = triaxial.TriaxialTest(load(1, ["shear.start_strain=1e-3", "shear.start_rate_factor=0.25", "shear.max_strain=0.0018"])).run(
+    s = triaxial.TriaxialTest(load(1, ["shear.start_strain=1e-3", "shear.start_rate_factor=0.25", "shear.max_strain=0.0028"])).run(
         out, progress=False, start_from=runs["one"][0])
     cols, h = history(out)
     stage, t, ea, inert, pm = (cols.index(c) for c in ("stage", "time_s", "eps_a", "inertial_number", "p_Pa"))
     sh = h[h[:, stage] == 1]
     rate = np.diff(sh[:, ea]) / np.diff(sh[:, t])
     mid = (sh[1:, ea] > 4e-4) & (sh[:-1, ea] > 3e-4) & (sh[1:, ea] < 9e-4)  # past the first ramp, before the second
-    late = sh[:-1, ea] > 1.5e-3
+    late = sh[:-1, ea] > 2.3e-3
     assert mid.sum() >= 3 and late.sum() >= 1
     assert rate[mid] == pytest.approx(5.0, rel=0.02) and rate[late] == pytest.approx(20.0, rel=0.02)
-    assert sh[-1, ea] >= 0.0018 and s["eps_a_end"] >= 0.0018
+    assert sh[-1, ea] >= 0.0028 and s["eps_a_end"] >= 0.0028
     # the inertial number I = eps_dot d50 sqrt(rho / p) follows the actual rate
     scaled = sh[1:, inert] * np.sqrt(sh[1:, pm])  # = eps_dot d50 sqrt(rho)
     assert scaled[mid].mean() / scaled[late].mean() == pytest.approx(0.25, rel=0.03)

@@ -44,3 +44,16 @@ def test_a_state_of_another_model_is_refused():
         other.solver.load(state)
     with pytest.raises(ValueError, match="truncated"):
         build().solver.load(state[:-10])
+
+
+def test_differing_keys_counts_a_parameter_added_since_at_its_default_as_the_same():
+    from fdem.config import differing_keys
+
+    old = '[a]\nx = 1.0\n[b]\ny = "u"\n'
+    new_default = '[a]\nx = 1.0\nz = 0.0\n[b]\ny = "u"\n'
+    new_changed = '[a]\nx = 1.0\nz = 2.0\n[b]\ny = "v"\n'
+    defaults = {"a": {"x": 1.0, "z": 0.0}, "b": {"y": "u"}}
+    assert differing_keys(old, new_default) == ["a.z"]  # without the schema: a new key is a difference
+    assert differing_keys(old, new_default, defaults=defaults) == []
+    assert differing_keys(old, new_changed, defaults=defaults) == ["a.z", "b.y"]
+    assert differing_keys(old, new_changed, ignore={("b",)}, defaults=defaults) == ["a.z"]
