@@ -18,7 +18,7 @@
 # each with a few seeds (the CIE strengths), and records per run the peak force, the platen
 # travel at the peak, the number of major fragments (>= 5 % of the volume), the fracture energy
 # E_d and the broken CIE area. Every run has its own folder and is read back when the study is
-# run again (resumable); under `mpirun -n P` the runs split over the ranks (fdem.campaigns.sweep).
+# run again (resumable; the cheapest runs first); under `mpirun -n P` the runs split over the ranks (fdem.campaigns.sweep).
 # Outputs in OUT: crush_convergence.csv and crush_convergence.png.
 #
 # Runtime: hours for the full study (h = 5 mm P2 is ~8x the default run's 673 tets);
@@ -27,6 +27,7 @@
 # %%
 import copy
 import csv
+import math
 import os
 from pathlib import Path
 
@@ -71,7 +72,16 @@ for seed in SEEDS:
         jobs[j.name] = j
 comm = sweep.default_comm()
 sweep.prepare(OUT, base, comm, describe=f"crush convergence: {len(jobs)} runs in {OUT}/")
-records = sweep.run_jobs(list(jobs.values()), OUT, run_crush, comm)
+
+
+def cost(job: sweep.Job) -> float:
+    """Relative cost of a run: nodes (10 or 4 per tet, tets ~ h^-3) x steps (~ 1/dt ~ sqrt(alpha) / h)."""
+    m, c = job.cfg["mesh"], job.cfg["cohesive"]
+    return (10.0 if m["order"] == 2 else 4.0) * m["h"] ** -4 * math.sqrt(c["alpha"])
+
+
+# the cheapest runs first: a study stopped part way has every seed of the coarse meshes and alphas
+records = sweep.run_jobs(sorted(jobs.values(), key=cost), OUT, run_crush, comm)
 if comm.Get_rank() != 0:
     raise SystemExit(0)
 
