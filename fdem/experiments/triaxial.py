@@ -133,9 +133,10 @@ SHEAR = Section({
                              "triaxial-notes: the paper's implied I ~ 1e-2; quasi-static below ~1e-3 (GDR MiDi 2004)"),
     "strain_rate": Param(0.0, "1/s", "axial strain rate; 0 = from the inertial number", nonnegative),
     "ramp_strain": Param(5e-4, "-", "the platen speed rises smoothly over about this axial strain", nonnegative, "ours"),
-    "start_strain": Param(0.0, "-", "axial strain sheared first at start_rate_factor x the rate (a quasi-static start, where "
+    "start_strain": Param(1.5e-3, "-", "axial strain sheared first at start_rate_factor x the rate (a quasi-static start, where "
                           "E_i is measured over eps_a <= 0.1 %); 0 = none", nonnegative,
-                          "ours: at I ~ 1e-2 the start-up wave spans ~0.5 % strain (docs/triaxial.md)"),
+                          "ours: at I = 1e-2 the start-up wave spans ~0.5 % of strain on the demo sample, at 1e-3 "
+                          "~0.025 % (docs/triaxial.md)"),
     "start_rate_factor": Param(0.1, "-", "strain rate of the start over the shearing rate", interval(0.0, 1.0, False, True),
                                "ours"),
     "max_strain": Param(0.16, "-", "shear to this axial strain", interval(0.0, 1.0, True, True), "paper Sect. 4.2: ~16 %"),

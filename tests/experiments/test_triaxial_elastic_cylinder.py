@@ -52,7 +52,7 @@ def cylinder(tmp_path_factory):
             f"triaxial.pressure={P}", "triaxial.pressure_ramp=2e-3", "triaxial.consolidation_max_time=0.05",
             # the servo slower than the prism's axial wave transit (H / c = 0.9 ms)
             f"triaxial.servo_modulus={E}", "triaxial.servo_time=3e-3", "triaxial.checkpoint_minutes=1e6",
-            "shear.strain_rate=0.25", "shear.max_strain=0.004", "shear.ramp_strain=5e-4", "shear.history_strain=1e-4",
+            "shear.strain_rate=0.25", "shear.max_strain=0.004", "shear.ramp_strain=5e-4", "shear.start_strain=0", "shear.history_strain=1e-4",
             "shear.damping=200.0", "shear.field_strain=0.0", "shear.snapshot_strains=[0.0]"]
     cfg = config.load(triaxial.SCHEMA, None, sets, 0)
     out = base / "run"

@@ -22,7 +22,7 @@ from fdem.physics import membrane as membrane_mod
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 SHORT = [f'triaxial.sample="{SAMPLE}"', "specimen.h=0.02", "material.E=6e9", "triaxial.pressure=2e5",
          "triaxial.pressure_ramp=1e-4", "triaxial.consolidation_max_time=3e-4", "triaxial.checkpoint_minutes=0",
-         "shear.strain_rate=20", "shear.max_strain=0.002", "shear.ramp_strain=5e-4", "shear.history_strain=2e-4",
+         "shear.strain_rate=20", "shear.max_strain=0.002", "shear.ramp_strain=5e-4", "shear.start_strain=0", "shear.history_strain=2e-4",
          "shear.field_strain=0.001", "shear.snapshot_strains=[0.0, 0.002]"]
 
 
