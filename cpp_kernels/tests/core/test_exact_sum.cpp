@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -60,6 +61,39 @@ TEST(ExactSum, IsTheExactSumWithinTheGridResolution) {
   ExactSum tiny;  // below the grid: rounds to zero
   tiny.add(1e-30);
   EXPECT_EQ(tiny.value(), 0.0);
+}
+
+TEST(ExactSum, TheInLineRoundingIsBitwiseThatOfNearbyintAndTheInt128Conversion) {
+  // the reference: the grid rounding and conversion written with the library calls
+  auto reference = [](const std::vector<double>& t) {
+    __int128 acc = 0;
+    for (double f : t) acc += static_cast<__int128>(std::nearbyint(std::ldexp(f, ExactSum::kFractionBits)));
+    return acc;
+  };
+  std::mt19937_64 g(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), e(-30.0, 13.0);
+  std::vector<double> t;
+  for (int i = 0; i < 200000; ++i) t.push_back(u(g) * std::pow(10.0, e(g)));  // 1e-30 .. 1e13 N
+  const double grid = std::ldexp(1.0, -ExactSum::kFractionBits);
+  for (double k : {0.5, 1.5, 2.5, -0.5, -1.5, 3.0, 1e6 + 0.5, -7e9 - 0.5})
+    t.push_back(k * grid);  // ties: to even
+  for (double b : {std::ldexp(1.0, 52), std::ldexp(1.0, 52) - 0.5, std::ldexp(1.0, 52) + 1.0, std::ldexp(1.0, 63),
+                   std::ldexp(1.0, 63) - 1024.0, std::ldexp(1.0, 125), std::ldexp(1.0, 126) - std::ldexp(1.0, 73)})
+    for (double sgn : {1.0, -1.0}) t.push_back(sgn * b * grid);  // the boundaries of the two branches and halves
+  t.push_back(-0.0);
+  t.push_back(std::numeric_limits<double>::denorm_min());
+  for (std::size_t a = 0; a < t.size(); a += 1000) {  // in groups: a wrong term would show in its group
+    const std::vector<double> part(t.begin() + static_cast<std::ptrdiff_t>(a),
+                                   t.begin() + static_cast<std::ptrdiff_t>(std::min(t.size(), a + 1000)));
+    ExactSum s;
+    for (double f : part) s.add(f);
+    unsigned char b[ExactSum::kBytes];
+    s.pack(b);
+    __int128 acc;
+    std::memcpy(&acc, b, 16);
+    EXPECT_TRUE(acc == reference(part)) << "terms " << a << ".." << a + part.size();
+    EXPECT_EQ(b[16], 0);
+  }
 }
 
 TEST(ExactSum, ATermOutOfRangeOrNotFiniteGivesNaN) {
