@@ -125,7 +125,8 @@ def _check_shear(sh: dict, cfg: dict) -> None:
         raise ConfigError(f"shear.start_strain = {sh['start_strain']:g} is shorter than its smooth start "
                           f"(shear.ramp_strain = {sh['ramp_strain']:g}): give 0 or at least ramp_strain")
     if sh["start_strain"] >= sh["max_strain"]:
-        raise ConfigError(f"shear.start_strain = {sh['start_strain']:g} must be below shear.max_strain = {sh['max_strain']:g}")
+        raise ConfigError(f"shear.start_strain = {sh['start_strain']:g} (the slow start) must be below shear.max_strain = "
+                          f"{sh['max_strain']:g}: give shear.start_strain = 0 for a test without it")
 
 
 SHEAR = Section({
@@ -283,8 +284,7 @@ class TriaxialTest:
     def shear_rate(self, t: float) -> float:
         """The axial strain rate [1/s] of the top platen at time t while shearing (over h0)."""
         tau = t - self.state["shear_start_t"]
-        phases = self.state.get("phases") or self.shear_phases()  # a checkpoint of before the phases: one phase
-        return platens_mod.phased_speed([tuple(p) for p in phases], tau) / self.state["h0"] if tau > 0 else 0.0
+        return platens_mod.phased_speed([tuple(p) for p in self.state["phases"]], tau) / self.state["h0"] if tau > 0 else 0.0
 
     def shear_duration(self) -> float:
         """Time from the start of shearing to shear.max_strain [s] (an upper bound within one ramp)."""

@@ -263,5 +263,7 @@ def test_a_slow_start_shears_at_its_rate_to_start_strain_then_at_the_shearing_ra
     # the inertial number I = eps_dot d50 sqrt(rho / p) follows the actual rate
     scaled = sh[1:, inert] * np.sqrt(sh[1:, pm])  # = eps_dot d50 sqrt(rho)
     assert scaled[mid].mean() / scaled[late].mean() == pytest.approx(0.25, rel=0.03)
-    with pytest.raises(Exception, match="shear.start_strain"):
-        load(1, ["shear.start_strain=2e-4"])  # shorter than its smooth start (ramp_strain 5e-4)
+    with pytest.raises(Exception, match="shorter than its smooth start"):
+        load(1, ["shear.start_strain=2e-4"])  # ramp_strain is 5e-4
+    with pytest.raises(Exception, match="give shear.start_strain = 0"):
+        load(1, ["shear.start_strain=2e-3"])  # SHORT shears to 0.2 %
