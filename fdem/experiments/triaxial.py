@@ -173,6 +173,15 @@ def strain_rate(cfg: dict, d50: float) -> float:
     return sh["inertial_number"] / (d50 * math.sqrt(cfg["material"]["rho"] / cfg["triaxial"]["pressure"]))
 
 
+def shear_duration(sh: dict, eps_dot: float) -> float:
+    """Time from the start of the shearing (section `shear`) at the rate eps_dot [1/s] to
+    shear.max_strain [s], with the slow start; an upper bound within one ramp."""
+    if sh["start_strain"] <= 0:
+        return (sh["max_strain"] + sh["ramp_strain"]) / eps_dot
+    slow = sh["start_rate_factor"] * eps_dot
+    return (sh["start_strain"] + 1.5 * sh["ramp_strain"]) / slow + (sh["max_strain"] - sh["start_strain"]) / eps_dot
+
+
 def inertial_number(eps_dot: float, d50: float, rho: float, p: float) -> float:
     return eps_dot * d50 * math.sqrt(rho / max(p, 1e-300))
 
@@ -288,11 +297,7 @@ class TriaxialTest:
 
     def shear_duration(self) -> float:
         """Time from the start of shearing to shear.max_strain [s] (an upper bound within one ramp)."""
-        sh, r = self.cfg["shear"], self.eps_dot
-        if sh["start_strain"] <= 0:
-            return (sh["max_strain"] + sh["ramp_strain"]) / r
-        rs = sh["start_rate_factor"] * r
-        return (sh["start_strain"] + 1.5 * sh["ramp_strain"]) / rs + (sh["max_strain"] - sh["start_strain"]) / r
+        return shear_duration(self.cfg["shear"], self.eps_dot)
 
     # --- geometry and measurements ------------------------------------------------------------
     def platen_z(self, name: str) -> float:
