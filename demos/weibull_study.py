@@ -18,7 +18,8 @@
 #    independent draws; > 0: weak zones spanning several CIEs, `fdem/physics/strength_field.py`),
 #    on the 12 mm P2 mesh of the 60 mm sphere;
 # 2. **mesh**: the case chosen from part 1 (`CHOSEN`) again at the paper's h = 10 mm;
-# 3. **size** (Eq. 14): the chosen case at d = 30, 60 and 120 mm on meshes equal up to scale
+# 3. **size** (Eq. 14, run first; its 60 mm runs are the chosen case of part 1): the chosen case
+#    at d = 30, 60 and 120 mm on meshes equal up to scale
 #    (`--mesh-scaling similar`: h/d fixed), so that a strength that changes with d is not a mesh
 #    effect: the lengths that do not scale are the correlation length and the fracture energies.
 #
@@ -29,8 +30,8 @@
 # weibull_study.png, one campaign folder per case (resumable: finished runs are read back;
 # `mpirun -n P` splits each campaign's runs over the ranks).
 #
-# Runtime: ~35 s per run on the 12 mm mesh, ~60 s at 10 mm, on one core; 330 runs, about 4 core-hours.
-# `FDEM_DEMO_QUICK=1`: two cases of 3 coarse runs, ~1 minute.
+# Runtime: ~35 s per run on the 12 mm mesh, ~60 s at 10 mm, on one core; 300 runs, about 4 core-hours.
+# `FDEM_DEMO_QUICK=1`: one size campaign of 3 coarse runs at 2 diameters, ~1 minute.
 
 # %%
 import copy
@@ -62,6 +63,7 @@ DIAMETERS = [0.06, 0.12] if QUICK else [0.03, 0.06, 0.12]
 RUNS = 3 if QUICK else 30
 sets = ["output.field_interval=-1.0", "output.progress=false", "run.threads=1", 'cohesive.energy_scaling="hillerborg"']
 base = config.load(CRUSH, None, sets, 0)
+D_BASE = base["mesh"]["diameter"]  # 60 mm: the scatter grid's grain
 
 
 def case_config(cov: float, length: float, h: float) -> dict:
@@ -103,27 +105,28 @@ def record(part: str, name: str, cfg: dict, res: dict) -> None:
 # ## The campaigns
 
 # %%
-campaigns = []  # (part, name, config, diameters, mesh scaling)
+# part 3, sizes on similar meshes (h/d = H_GRID / D_BASE), runs first: its 60 mm runs are the
+# chosen case of the scatter grid (the same seeds and mesh), read from it rather than run twice
+size_name = f"size-cov{CHOSEN[0]:g}-l{CHOSEN[1] * 1e3:g}mm-similar"
+size_res = weibull_campaign.run_campaign(case_config(*CHOSEN, H_GRID), OUT / size_name, runs=RUNS, diameters=DIAMETERS,
+                                         mesh_scaling="similar", log=lambda *a: None)
+rows = []  # (part, folder, config, the campaign's result)
 for length in LENGTHS:  # part 1: the scatter grid
     for cov in COVS:
-        campaigns.append(("scatter", f"cov{cov:g}-l{length * 1e3:g}mm-h{H_GRID * 1e3:g}mm",
-                          case_config(cov, length, H_GRID), None, "fixed"))
+        cfg = case_config(cov, length, H_GRID)
+        if (cov, length) == CHOSEN:
+            rows.append(("scatter", size_name, cfg, size_res and
+                         {**size_res, "per_diameter": [r for r in size_res["per_diameter"] if r["diameter_m"] == D_BASE]}))
+            continue
+        name = f"cov{cov:g}-l{length * 1e3:g}mm-h{H_GRID * 1e3:g}mm"
+        rows.append(("scatter", name, cfg, weibull_campaign.run_campaign(cfg, OUT / name, runs=RUNS, log=lambda *a: None)))
 for h in H_MESH:  # part 2: the chosen case on another mesh
-    campaigns.append(("mesh", f"cov{CHOSEN[0]:g}-l{CHOSEN[1] * 1e3:g}mm-h{h * 1e3:g}mm", case_config(*CHOSEN, h), None, "fixed"))
-# part 3: sizes on similar meshes (h/d = H_GRID / 60 mm)
-campaigns.append(("size", f"size-cov{CHOSEN[0]:g}-l{CHOSEN[1] * 1e3:g}mm-similar", case_config(*CHOSEN, H_GRID),
-                  DIAMETERS, "similar"))
-# the chosen case and the size study first: a study stopped part way has its main answers
-chosen = f"cov{CHOSEN[0]:g}-l{CHOSEN[1] * 1e3:g}mm-h{H_GRID * 1e3:g}mm"
-order = sorted(range(len(campaigns)), key=lambda k: (campaigns[k][1] != chosen, campaigns[k][0] != "size", k))
-done = {}
-for k in order:
-    part, name, cfg, diameters, scaling = campaigns[k]
-    done[k] = weibull_campaign.run_campaign(cfg, OUT / name, runs=RUNS, diameters=diameters, mesh_scaling=scaling,
-                                            log=lambda *a: None)
-for k, (part, name, cfg, _, _) in enumerate(campaigns):
-    if done[k]:  # rank 0
-        record(part, name, cfg, done[k])
+    cfg, name = case_config(*CHOSEN, h), f"cov{CHOSEN[0]:g}-l{CHOSEN[1] * 1e3:g}mm-h{h * 1e3:g}mm"
+    rows.append(("mesh", name, cfg, weibull_campaign.run_campaign(cfg, OUT / name, runs=RUNS, log=lambda *a: None)))
+rows.append(("size", size_name, case_config(*CHOSEN, H_GRID), size_res))
+for part, name, cfg, res in rows:
+    if res:  # rank 0
+        record(part, name, cfg, res)
 
 # %% [markdown]
 # ## m against the scatter, and sigma_0 against the size
@@ -183,5 +186,5 @@ if results:
     assert all(r["m"] is not None and r["excluded"] == 0 and r["strengths_truncated"] == 0 for r in results), results
     size = [r for r in results if r["part"] == "size"]
     assert len(size) == len(DIAMETERS) and np.allclose([r["mesh_h_m"] / r["diameter_m"] for r in size],
-                                                        H_GRID / 0.06, rtol=1e-12), size
+                                                        H_GRID / D_BASE, rtol=1e-12), size
     print("checks passed")

@@ -432,10 +432,7 @@ class TriaxialTest:
             ramp = sh["ramp_strain"] / self.eps_dot
             phases = self.shear_phases()
             self.state.update({"velocity": v, "ramp": ramp, "shear_start_t": run.solver.time, "phases": [list(p) for p in phases]})
-            if sh["start_strain"] > 0:
-                self.platens.move_phased("top", run.solver.time, [0.0, 0.0, -1.0], phases)
-            else:  # the one-phase path as before (the same table, bitwise)
-                self.platens.move("top", run.solver.time, [0.0, 0.0, -v], ramp=ramp)
+            self.platens.move_phased("top", run.solver.time, [0.0, 0.0, -1.0], phases)
 
         def shear_check(run):
             folded(run)
