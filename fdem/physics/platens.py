@@ -179,13 +179,6 @@ class Platens(Term):
         u = np.asarray(self.state(name)["displacement"] if at is None else at, dtype=float)
         self.driver.set_platen_path(self.get(name).index, np.array([t]), u[None, :], np.zeros(3))
 
-    def move(self, name: str, t: float, velocity, ramp: float = 0.0, start=None) -> None:
-        """From time t on, the platen moves with `velocity` [m/s] after a smooth start over `ramp` s,
-        from its displacement at the last update (or `start`)."""
-        u0 = np.asarray(self.state(name)["displacement"] if start is None else start, dtype=float)
-        ts, us, v_after = platen_path(np.asarray(velocity, dtype=float), ramp, math.inf)
-        self.driver.set_platen_path(self.get(name).index, t + ts, u0[None, :] + us, v_after)
-
     def move_phased(self, name: str, t: float, direction, phases: list[tuple[float, float, float]]) -> None:
         """From time t on, the platen moves along `direction` with the speeds of `phases`
         (phased_path), from its displacement at the last update."""
