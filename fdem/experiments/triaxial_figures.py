@@ -57,17 +57,20 @@ def finalize(test, run, folder, summary: dict) -> None:
     summary["python_wall_s"] = summary["wall_s"] - summary["advance_wall_s"]
     summary["wall_per_step_s"] = summary["advance_wall_s"] / max(summary["steps"], 1)
     summary.update(stats)
-    if len(sh) >= 5:
+    res = {}
+    if len(sh) < 5:
+        summary["shear_analysis"] = f"not analysed: {len(sh)} history rows of shearing, at least 5 needed"
+    else:
         p = test.cfg["triaxial"]["pressure"]
         try:
             res = tx.summarize(sh, sigma_3=p)
         except ConfigError as e:  # too short a shearing for the smoothed derived quantities
-            res = {}
             summary["shear_analysis"] = f"not analysed: {e}"
         summary["shear"] = res
-        for k in ("q_peak_Pa", "eps_a_peak", "peak_at_end", "E_i_Pa", "E_50_Pa", "phi_p_deg", "psi_max_deg", "D_max",
-                  "eps_v_end", "eps_v_max", "M"):
-            summary[k] = res.get(k, math.nan)
+    for k in ("q_peak_Pa", "eps_a_peak", "peak_at_end", "E_i_Pa", "E_50_Pa", "phi_p_deg", "psi_max_deg", "D_max",
+              "eps_v_end", "eps_v_max", "M"):
+        summary[k] = res.get(k, math.nan)  # nan, not absent, in a shearing too short to analyse
+    if len(sh) >= 5:
         summary["eps_a_end"] = sh[-1]["eps_a"]
         summary["inertial_number_max"] = max(r["inertial_number"] for r in sh)
         summary["Ek_over_W_max_shear"] = max(r["Ek_J"] / max(abs(r["W_J"] - sh[0]["W_J"]), 1e-300) for r in sh[len(sh) // 20:])
