@@ -1,12 +1,9 @@
 """Bad input: one clear error each, non-zero exit code, no result files that look complete."""
 
-import numpy as np
 import pytest
 
 from fdem import cli
 from fdem import config
-from fdem.geometry import meshing
-from fdem.errors import ConfigError
 from fdem.experiments.explicit_run import ELASTIC
 
 FAST = ["--set", "mesh.h=0.03", "--set", "mesh.order=1", "--set", "time.duration=1e-5", "--no-progress"]

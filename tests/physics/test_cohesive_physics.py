@@ -17,7 +17,6 @@ from scipy.sparse.csgraph import connected_components
 from fdem import _kernels
 from fdem.physics.cohesive import COHESIVE
 from fdem.physics.term import kernel_params
-from fdem import config
 from fdem.experiments import effective_modulus
 from fdem.geometry import meshing
 from fdem.physics import bulk as model

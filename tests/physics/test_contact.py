@@ -9,7 +9,6 @@ penalty in the stable time step, thread determinism, `fdem contact` end to end, 
 A soft material (E = 10 MPa, rho = 1000 kg/m^3) keeps the time steps large and the runs short;
 the physics is scale-free."""
 
-import copy
 import csv
 import json
 import math
