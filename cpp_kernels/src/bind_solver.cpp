@@ -52,7 +52,6 @@ void bind_solver(py::module_ m) {
       .def_property_readonly("mass", [](const solver::ExplicitSolver& s) { return py::array_t<double>(py::cast(s.mass)); })
       .def_readwrite("dt", &solver::ExplicitSolver::dt)
       .def_readwrite("mass_damping", &solver::ExplicitSolver::mass_damping)
-      .def_readwrite("local_damping", &solver::ExplicitSolver::local_damping, "Cundall's local damping alpha: F_d = -alpha |F| sign(v) per dof, in [0, 1)")
       .def_readonly("time", &solver::ExplicitSolver::time)
       .def_readonly("steps_done", &solver::ExplicitSolver::steps_done)
       .def("set_loads", [](solver::ExplicitSolver& s, carray<double> f) {

@@ -109,8 +109,6 @@ TRIAXIAL = Section({
     "consolidation_max_time": Param(0.02, "s", "bound of the consolidation's simulated time", positive, "ours"),
     "consolidation_damping": Param(1000.0, "1/s", "mass-proportional damping while consolidating (preparation)", nonnegative,
                                    "ours: damps the sample's axial mode (~2 kHz) in a few periods"),
-    "consolidation_local_damping": Param(0.0, "-", "Cundall's local damping alpha while consolidating (preparation; "
-                                         "fdem.run.driver damping.local)", interval(0.0, 1.0, False, True), "ours"),
     "servo_time": Param(2e-4, "s", "response time tau of the top platen's stress control: gain = H / (E_servo A tau)", positive,
                         "ours"),
     "servo_modulus": Param(2e8, "Pa", "stiffness estimate E_servo of the sample for the servo gain", positive,
@@ -247,7 +245,7 @@ class TriaxialTest:
                                 area_factor=(apothem - skin) / apothem)
         self.columns = _Columns(self)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
-                          time=cfg["time"], damping={"mass": t["consolidation_damping"], "local": t["consolidation_local_damping"]}, threads=cfg["run"]["threads"],
+                          time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
                           name="triaxial", comm=comm)
         self.model, self.particles, self.cohesive = model, particles, cohesive
         self.contact, self.platens, self.membrane, self.mcontact, self.pressure = contact, contact.platens, membrane, mcontact, pressure
@@ -428,7 +426,6 @@ class TriaxialTest:
         def shear_enter(run):
             self.state["stage"] = 1
             run.solver.mass_damping = sh["damping"]
-            run.solver.local_damping = 0.0  # preparation only: the shearing is measured
             self.state["h0"] = self.height()
             self.state["V0"] = self.volume()[0]
             v = self.eps_dot * self.state["h0"]

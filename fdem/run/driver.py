@@ -47,10 +47,7 @@ DAMPING = Section({
                   'paper Sect. 5.4: "damping coefficient is 0"'),
     "bulk_viscosity": Param(0.0, "-", "linear bulk viscosity b1 (fraction of critical, Abaqus-like); 0 = off", nonnegative,
                             "off, as the paper"),
-    "local": Param(0.0, "-", "Cundall's local non-viscous damping alpha: F_d = -alpha |F| sign(v) per dof, F its net force "
-                   "(C++ solver/explicit_dynamics.hpp); for quasi-static preparation; 0 = off", interval(0.0, 1.0, False, True),
-                   "Cundall & Strack 1979 (PFC), YADE's NewtonIntegrator.damping; off, as the paper"),
-}, doc="Damping (fdem.run.driver: mass and local damping; fdem.physics.bulk: bulk viscosity).")
+}, doc="Damping (fdem.run.driver: mass damping; fdem.physics.bulk: bulk viscosity).")
 
 
 def _check_output(o: dict, cfg: dict) -> None:
@@ -156,7 +153,6 @@ class Run:
         self.dt = dt_user if dt_user > 0 else time["safety"] * self.dt_stable
         self.solver.dt = self.dt
         self.solver.mass_damping = damping["mass"]
-        self.solver.local_damping = damping.get("local", 0.0)
         g = np.asarray(gravity, dtype=float)
         self.solver.set_loads(model.mass[:, None] * g[None, :])
         if node_sets is not None:

@@ -37,23 +37,6 @@ def test_a_restored_run_continues_bitwise_identically(synced):
     assert np.array_equal(np.asarray(b.cohesive.elements.broken), np.asarray(a.cohesive.elements.broken))
 
 
-def test_the_local_damping_is_part_of_the_state():
-    # a stage that damps (consolidation) may be interrupted: the restored solver takes the
-    # coefficient from the checkpoint, not from its construction
-    a = build()
-    a.solver.local_damping = 0.2
-    a.solver.advance(300)
-    state = a.solver.save()
-    a.solver.advance(300)
-    b = build()
-    assert b.solver.local_damping == 0.0
-    b.solver.load(state)
-    assert b.solver.local_damping == 0.2
-    b.solver.advance(300)
-    assert np.array_equal(np.array(b.solver.x), np.array(a.solver.x))
-    assert b.solver.energies() == a.solver.energies() and a.solver.energies()["Edamp"] > 0
-
-
 def test_a_state_of_another_model_is_refused():
     state = build().solver.save()
     other = build(["mesh.h=0.025"])

@@ -139,20 +139,16 @@ def test_instability_is_detected_and_stops_the_run(tmp_path):
     assert (tmp_path / "out" / "error.txt").read_text().strip()
 
 
-@pytest.mark.parametrize("damping, residual", [("damping.mass=2000.0", 3e-3), ("damping.bulk_viscosity=0.2", 3e-3),
-                                               ("damping.local=0.3", 5e-3)])
-def test_damping_dissipates_and_the_balance_still_closes(tmp_path, damping, residual):
+@pytest.mark.parametrize("damping", ["damping.mass=2000.0", "damping.bulk_viscosity=0.2"])
+def test_damping_dissipates_and_the_balance_still_closes(tmp_path, damping):
     # The caps squeeze for 0.3 ms, then the top is released and the sphere rings down. The
     # sudden release excites the highest modes, whose central-difference energy error is
     # O((omega dt)^2): a small safety factor keeps that part below 1e-3 (0.15 of the assembled
-    # step is about the 0.25 of the element bound's step that this test used before). The local
-    # damping force flips with the sign of v, at every step in the ringing of the highest modes,
-    # whose energy the full-step velocities do not see: its balance closes to 3.3e-3 here, and
-    # 3.0e-3 at half the step (measured; undamped 1.5e-3 and 0.5e-3).
+    # step is about the 0.25 of the element bound's step that this test used before).
     common = ["mesh.h=0.02", "mesh.order=1", "time.duration=6e-4", "output.field_interval=-1", "time.safety=0.15"]
     s = explicit_run.run(config.load(ELASTIC, overrides=common + [damping]), tmp_path / "out", progress=False)
     assert s["Edamp_J"] > 0.05 * s["W_J"]
-    assert s["energy_residual_max"] < residual
+    assert s["energy_residual_max"] < 3e-3
     undamped = explicit_run.run(config.load(ELASTIC, overrides=common), tmp_path / "u", progress=False)
     assert s["Ek_J"] + s["Es_J"] < 0.95 * (undamped["Ek_J"] + undamped["Es_J"])
 
@@ -173,42 +169,6 @@ def test_free_fall_under_gravity_is_exact_and_the_work_becomes_kinetic_energy():
     assert abs(e["W"] - 0.5 * M * np.dot(g, g) * t**2) < 1e-9 * e["W"]
     assert abs(e["Ek"] - e["W"]) < 1e-9 * e["W"]
     assert abs(e["Es"]) < 1e-9  # J: round-off of E * V * 1e-16
-
-
-@pytest.mark.parametrize("layout", ["continuous", "broken"])
-def test_local_damping_takes_the_fraction_alpha_of_a_free_fall(layout):
-    # Cundall's local damping, F_d = -alpha |F| sign(v) per dof: a body falling under gravity
-    # feels (1 - alpha) g on every dof, and the damping dissipates the fraction alpha of the work
-    # of gravity, with the balance closed by the solver's own booking. Measured over steps 10 to
-    # 410 (the first step starts from rest, where the sign of v is that of the step before).
-    # Both sweeps: the nodal update (continuous layout) and the fused cell update (broken).
-    alpha = 0.3
-    particles = meshing.generate_box([0.05, 0.05, 0.05], 0.025, order=1)
-    model = build_bulk_model(particles, 1, MAT, broken=layout == "broken")
-    dt = 0.8 * model.stable_time_step()
-    solver = make_solver(model, dt)
-    g = np.array([0.0, -3.0, -9.81])
-    solver.local_damping = alpha  # before the loads: set_loads keeps the full-step velocities (0) under it
-    solver.set_loads(model.mass[:, None] * g[None, :])
-    solver.initialise()
-    assert np.abs(solver.v).max() < 1e-6 * dt * np.abs(g).max()  # at rest: v_half was set consistently
-    solver.advance(10)
-    x0, v0, e0 = solver.x.copy(), solver.v.copy(), solver.energies()
-    n = 400
-    solver.advance(n)
-    a = (1.0 - alpha) * g
-    dv, dx = np.broadcast_to(n * dt * a, v0.shape), v0 * n * dt + 0.5 * a * (n * dt) ** 2
-    np.testing.assert_allclose(solver.x - x0, dx, rtol=0, atol=1e-13)  # m: 400 roundings of x ~ 0.05 m
-    # the full-step estimate adds dt/2 of the elastic forces' round-off (E h^2 x 1e-16 against m g)
-    np.testing.assert_allclose(solver.v - v0, dv, rtol=0, atol=1e-7 * np.abs(dv).max())
-    e = solver.energies()
-    dW, dEk, dEd = e["W"] - e0["W"], e["Ek"] - e0["Ek"], e["Edamp"] - e0["Edamp"]
-    assert dEd == pytest.approx(alpha * dW, rel=1e-9)
-    assert dEk == pytest.approx((1.0 - alpha) * dW, rel=1e-9)
-    assert abs(e["Es"]) < 1e-9
-    solver.local_damping = 1.0
-    with pytest.raises(ValueError, match="local damping must be in"):
-        solver.advance(1)
 
 
 def test_support_reaction_of_a_column_under_gravity_equals_its_weight(tmp_path):

@@ -73,15 +73,6 @@ class Archive {
       throw std::invalid_argument("checkpoint: section '" + got + "' was written for size " + std::to_string(s) + ", this model has " + std::to_string(size));
   }
   bool done() const { return pos == bytes.size(); }
-  /// Whether the next section is tagged `name` (nothing is read): for a section added in a
-  /// later version, so that the checkpoints written before it still load.
-  bool next_is(const char* name) const {
-    std::uint64_t n = 0;
-    if (pos + sizeof n > bytes.size()) return false;
-    std::memcpy(&n, bytes.data() + pos, sizeof n);
-    return n == std::strlen(name) && pos + sizeof n + n <= bytes.size() &&
-           std::memcmp(bytes.data() + pos + sizeof n, name, n) == 0;
-  }
 
   // Fixed-size Eigen vectors (not trivially copyable as a type): their coefficients.
   template <class V>

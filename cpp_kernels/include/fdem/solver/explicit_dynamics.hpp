@@ -5,8 +5,7 @@
 // The bulk is one or more blocks of tets (bulk::Elements, a material each); every other physics
 // is a force term (core/term.hpp), computed once per step at x_n in installation order, before
 // the bulk sweep. Also: prescribed velocities per dof (reactions and their work), constant nodal
-// loads (gravity), mass-proportional damping, Cundall's local damping and the blocks' bulk
-// viscosity.
+// loads (gravity), mass-proportional damping and the blocks' bulk viscosity.
 // Energies (Eq. 17): W, E_s, E_k, E_d, E_f and damping, W + E_0 = E_s + E_k + E_d + E_f + E_damp
 // (checked by the caller). Units: SI.
 // Calling rule: add_term() before initialise(); sync() evaluates forces and reactions at the
@@ -53,13 +52,7 @@ class ExplicitSolver {
   std::vector<double> f_load;          // [node*3] constant nodal loads (gravity included)
   double dt = 0.0, time = 0.0;
   std::int64_t steps_done = 0;
-  double mass_damping = 0.0;   // c in F_d = -c M v [1/s]
-  // Cundall's local non-viscous damping (PFC; YADE's NewtonIntegrator.damping): per dof
-  // F_d = -alpha |F| sign(v_{n-1/2}), F the dof's net force. It takes the same fraction of every
-  // mode's force whatever its frequency, where c M v barely touches the low modes: for
-  // quasi-static preparation (consolidation), not for measurements. A dof with no force (a
-  // particle in free flight) is not damped at all. [-], in [0, 1).
-  double local_damping = 0.0;
+  double mass_damping = 0.0;  // c in F_d = -c M v [1/s]
 
   // Prescribed velocities (per dof) and their support reactions R = f_int - f_load + c m v.
   std::vector<std::int64_t> pdofs;
@@ -171,8 +164,7 @@ class ExplicitSolver {
     for (std::ptrdiff_t n = 0; n < n_nodes(); ++n)
       for (int i = 0; i < 3; ++i) {
         const std::ptrdiff_t d = 3 * n + i;
-        const double f = f_load[d] - f_int[d];
-        v[d] = v_half[d] + 0.5 * dt * ((f - local_force(f, v_half[d])) * inv_mass[n] - mass_damping * v_half[d]);
+        v[d] = v_half[d] + 0.5 * dt * ((f_load[d] - f_int[d]) * inv_mass[n] - mass_damping * v_half[d]);
       }
     for (std::size_t k = 0; k < pdofs.size(); ++k) v[pdofs[k]] = pvel[k];
     return v;
@@ -234,9 +226,7 @@ class ExplicitSolver {
   // Advances n steps; stops with an exception naming the problem if an element inverts or the
   // state becomes non-finite.
   void advance(std::int64_t n) {
-    if (!(local_damping >= 0.0 && local_damping < 1.0))
-      throw std::invalid_argument("solver: local damping must be in [0, 1), got " + std::to_string(local_damping));
-    const bool damp = mass_damping > 0.0 || local_damping > 0.0;
+    const bool damp = mass_damping > 0.0;
     for (std::int64_t s = 0; s < n; ++s) {
       // Damping dissipation of the step is the work of the damping forces (evaluated with
       // v_{n-1/2}) along the actual motion dt v_{n+1/2}.
@@ -345,8 +335,6 @@ class ExplicitSolver {
     a.put(forces_current);
     a.put(terms_current);
     a.put(interval_open);
-    a.tag("local damping", 1);  // a later section: checkpoints without it load with 0 (the code before it had none)
-    a.put(local_damping);
     for (const auto& t : terms) t->save(a);
   }
   void load(core::Archive& a) {
@@ -367,11 +355,6 @@ class ExplicitSolver {
     a.get(forces_current);
     a.get(terms_current);
     a.get(interval_open);
-    local_damping = 0.0;
-    if (a.next_is("local damping")) {
-      a.expect("local damping", 1);
-      a.get(local_damping);
-    }
     for (const auto& t : terms) t->load(a);
     if (!a.done()) throw std::invalid_argument("checkpoint: more state than this model has (another model?)");
     refresh_views();
@@ -486,15 +469,14 @@ class ExplicitSolver {
     template <int NN>
     void operator()(std::ptrdiff_t cell, const std::int32_t* cn, const double* fe, const double* fv) const {
       const double dt = s->dt, c = s->mass_damping;
-      double diss = 0.0;  // dt (f_visc + c m v_old + f_local) . v_new over the cell's nodes
+      double diss = 0.0;  // dt (f_visc + c m v_old) . v_new over the cell's nodes
       double* __restrict f = s->f_int.data();
       double* __restrict v = s->v_half.data();
       double* __restrict x = s->x.data();
       const double* __restrict fl = s->f_load.data();
       const double* __restrict im = s->inv_mass.data();
       const std::uint8_t* __restrict fix = s->fixed.data();
-      const bool local = s->local_damping > 0.0;
-      const bool track = fv != nullptr || c > 0.0 || local;  // damping dissipation only when damping is on
+      const bool track = fv != nullptr || c > 0.0;  // damping dissipation only when damping is on
       const double* __restrict m = s->mass.data();
       for (int a = 0; a < NN; ++a) {
         const std::ptrdiff_t n = cn[a];
@@ -502,18 +484,17 @@ class ExplicitSolver {
         views->subtract(n, fi);
         for (int i = 0; i < 3; ++i) {
           const std::ptrdiff_t d = 3 * n + i;
-          const double fd = local && !fix[d] ? s->local_force(fl[d] - fi[i], v[d]) : 0.0;
-          double vn = v[d] + dt * ((fl[d] - fi[i] - fd) * im[n] - c * v[d]);
+          double vn = v[d] + dt * ((fl[d] - fi[i]) * im[n] - c * v[d]);
           if (fix[d]) {  // prescribed dofs follow their velocity; their force gives the reaction
             vn = s->v_fixed[d];
             f[d] = fi[i];
           }
-          if (track) diss += ((fv ? fv[3 * a + i] : 0.0) + c * m[n] * v[d] + fd) * vn;
+          if (track) diss += ((fv ? fv[3 * a + i] : 0.0) + c * m[n] * v[d]) * vn;
           v[d] = vn;
           x[d] += dt * vn;
         }
       }
-      if (track) blk->cell_dissipation[cell] = dt * diss;
+      if (fv || c > 0.0) blk->cell_dissipation[cell] = dt * diss;
     }
     void finish() const {}
   };
@@ -538,13 +519,12 @@ class ExplicitSolver {
       double diss = 0.0;
       for (int i = 0; i < 3; ++i) {
         const std::ptrdiff_t d = 3 * n + i;
-        const double fd = fixed[d] ? 0.0 : local_force(f_load[d] - fi[i], v_half[d]);
-        double vn = v_half[d] + dt * ((f_load[d] - fi[i] - fd) * inv_mass[n] - c * v_half[d]);
+        double vn = v_half[d] + dt * ((f_load[d] - fi[i]) * inv_mass[n] - c * v_half[d]);
         if (fixed[d]) {
           vn = v_fixed[d];
           f_int[d] = fi[i];
         }
-        diss += (c * mass[n] * v_half[d] + fd) * vn;
+        diss += c * mass[n] * v_half[d] * vn;
         v_half[d] = vn;
         x[d] += dt * vn;
       }
@@ -566,10 +546,9 @@ class ExplicitSolver {
       double diss = 0.0;
       for (int i = 0; i < 3; ++i) {
         const std::ptrdiff_t d = 3 * n + i;
-        const double fd = fixed[d] ? 0.0 : local_force(f_load[d] - f_int[d], v_half[d]);
-        double vn = v_half[d] + dt * ((f_load[d] - f_int[d] - fd) * im - c * v_half[d]);
+        double vn = v_half[d] + dt * ((f_load[d] - f_int[d]) * im - c * v_half[d]);
         if (fixed[d]) vn = v_fixed[d];
-        diss += (c * mass[n] * v_half[d] + fd) * vn;
+        diss += c * mass[n] * v_half[d] * vn;
         v_half[d] = vn;
         x[d] += dt * vn;
       }
@@ -583,11 +562,6 @@ class ExplicitSolver {
 
   // The support force that keeps a prescribed dof at constant velocity: m a = 0 =
   // f_load - f_int - c m v + R.
-  // The local damping force of a dof of net force f moving at v: alpha |f| sign(v), against v.
-  double local_force(double f, double v) const {
-    return v > 0.0 ? local_damping * std::abs(f) : (v < 0.0 ? -local_damping * std::abs(f) : 0.0);
-  }
-
   void update_reactions() {
     for (std::size_t k = 0; k < pdofs.size(); ++k) {
       const std::int64_t d = pdofs[k];
@@ -619,23 +593,8 @@ class ExplicitSolver {
   void set_full_step_velocity(const std::vector<double>& v) {
     sync();
     const double cd = 1.0 / (1.0 - 0.5 * dt * mass_damping);
-    for (std::ptrdiff_t d = 0; d < n_dofs(); ++d) {
-      const double f = f_load[d] - f_int[d], im = inv_mass[d / 3];
-      double vh = v[d] - 0.5 * dt * f * im;
-      if (local_damping > 0.0 && f != 0.0) {
-        // velocity() takes the local force's sign from v_half, and v(v_half) jumps at 0: of the
-        // candidates of either sign, the one whose sign matches is v_half (v's sign first)
-        const double first = v[d] < 0.0 ? -1.0 : 1.0;
-        for (double sg : {first, -first}) {
-          const double c = v[d] - 0.5 * dt * (f - sg * local_damping * std::abs(f)) * im;
-          if (c * sg > 0.0) {
-            vh = c;
-            break;
-          }
-        }
-      }
-      v_half[d] = vh * cd;
-    }
+    for (std::ptrdiff_t d = 0; d < n_dofs(); ++d)
+      v_half[d] = (v[d] - 0.5 * dt * (f_load[d] - f_int[d]) * inv_mass[d / 3]) * cd;
     for (std::size_t k = 0; k < pdofs.size(); ++k) v_half[pdofs[k]] = pvel[k];
     if (any_viscosity()) forces_current = false;  // viscous forces depend on v_half
   }
