@@ -267,3 +267,16 @@ def test_a_slow_start_shears_at_its_rate_to_start_strain_then_at_the_shearing_ra
         load(1, ["shear.start_strain=2e-4"])  # ramp_strain is 5e-4
     with pytest.raises(Exception, match="give shear.start_strain = 0"):
         load(1, ["shear.start_strain=2e-3"])  # SHORT shears to 0.2 %
+
+
+def test_a_shearing_too_short_to_analyse_has_nan_in_its_summary(runs, tmp_path, capsys):
+    # fewer than 5 history rows of shearing: the shear keys are there, nan, with the reason; the
+    # command still prints its last lines (it failed with a KeyError before)
+    sets = [a for s in SHORT for a in ("--set", s)] + ["--set", "shear.max_strain=0.0002", "--set", "shear.ramp_strain=0.0001",
+                                                      "--set", "shear.snapshot_strains=[0.0]"]
+    out = tmp_path / "short"
+    assert cli.main(["triaxial", *sets, "--seed", "1", "--set", "run.threads=1", "--start-from", str(runs["one"][0]), "--out", str(out),
+                     "--no-progress"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["shear_analysis"].startswith("not analysed") and s["q_peak_Pa"] == "nan" and s["E_50_Pa"] == "nan"  # write_json
+    assert "q_peak nan MPa" in capsys.readouterr().out
