@@ -61,16 +61,11 @@ def finalize(test, run, folder, summary: dict) -> None:
     if len(sh) < 5:
         summary["shear_analysis"] = f"not analysed: {len(sh)} history rows of shearing, at least 5 needed"
     else:
-        p = test.cfg["triaxial"]["pressure"]
         try:
-            res = tx.summarize(sh, sigma_3=p)
+            res = tx.summarize(sh, sigma_3=test.cfg["triaxial"]["pressure"])
         except ConfigError as e:  # too short a shearing for the smoothed derived quantities
             summary["shear_analysis"] = f"not analysed: {e}"
         summary["shear"] = res
-    for k in ("q_peak_Pa", "eps_a_peak", "peak_at_end", "E_i_Pa", "E_50_Pa", "phi_p_deg", "psi_max_deg", "D_max",
-              "eps_v_end", "eps_v_max", "M"):
-        summary[k] = res.get(k, math.nan)  # nan, not absent, in a shearing too short to analyse
-    if len(sh) >= 5:
         summary["eps_a_end"] = sh[-1]["eps_a"]
         summary["inertial_number_max"] = max(r["inertial_number"] for r in sh)
         summary["Ek_over_W_max_shear"] = max(r["Ek_J"] / max(abs(r["W_J"] - sh[0]["W_J"]), 1e-300) for r in sh[len(sh) // 20:])
@@ -78,6 +73,9 @@ def finalize(test, run, folder, summary: dict) -> None:
         if test.cohesive is not None and test.cohesive.n_cie:
             plot_breakage(folder.partial("breakage.png"), sh, test.cohesive.n_cie, test.sample_label())
         plot_energies(folder.partial("energy_increments.png"), sh, test.sample_label())
+    for k in ("q_peak_Pa", "eps_a_peak", "peak_at_end", "E_i_Pa", "E_50_Pa", "phi_p_deg", "psi_max_deg", "D_max",
+              "eps_v_end", "eps_v_max", "M"):
+        summary[k] = res.get(k, math.nan)  # nan, not absent, in a shearing too short to analyse
     snaps = st["snapshots"]
     if snaps:
         pics = [dict(s, **np.load(test.out_dir / "snapshots" / s["file"])) for s in snaps]
