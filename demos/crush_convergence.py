@@ -19,7 +19,8 @@
 # travel at the peak, the number of major fragments (>= 5 % of the volume), the fracture energy
 # E_d and the broken CIE area. Every run has its own folder and is read back when the study is
 # run again (resumable; the cheapest runs first); under `mpirun -n P` the runs split over the ranks (fdem.campaigns.sweep).
-# Outputs in OUT: crush_convergence.csv and crush_convergence.png.
+# Outputs in OUT: crush_convergence.csv (per run), crush_convergence_cases.csv (per case: the mean over the
+# seeds, min and max) and crush_convergence.png.
 #
 # Runtime: hours for the full study (h = 5 mm P2 is ~8x the default run's 673 tets);
 # `FDEM_DEMO_QUICK=1`: three coarse runs, ~1 minute.
@@ -111,6 +112,38 @@ for r in ok:
           f"fragments, E_d {r['Ed_J']:.3f} J, broken area {1e4 * r['broken_area_m2']:.1f} cm^2")
 
 # %% [markdown]
+# ## Per case: the mean over the seeds and its spread
+# One seed is one draw of the CIE strengths: a mesh "converges" only as far as the change of
+# the mean from one mesh to the next falls below the spread of the seeds on each.
+
+# %%
+CASE_KEYS = ["peak_force_N", "disp_at_peak_m", "Ed_J", "broken_area_m2", "n_major_fragments", "wall_s"]
+cases = {}
+for r in ok:
+    cases.setdefault((r["order"], r["h_m"], r["alpha"]), []).append(r)
+case_rows = []
+for (order, h, alpha), rs in sorted(cases.items(), key=lambda kv: (kv[0][0], kv[0][2], -kv[0][1])):
+    row = {"order": order, "h_m": h, "alpha": alpha, "seeds": len(rs), "n_cells": rs[0]["n_cells"], "n_nodes": rs[0]["n_nodes"]}
+    for k in CASE_KEYS:
+        v = [float(x[k]) for x in rs]
+        row.update({f"{k}_mean": sum(v) / len(v), f"{k}_min": min(v), f"{k}_max": max(v)})
+    case_rows.append(row)
+with open(OUT / "crush_convergence_cases.csv", "w", newline="") as f:
+    w = csv.DictWriter(f, fieldnames=list(case_rows[0]) if case_rows else ["order"])
+    w.writeheader()
+    w.writerows(case_rows)
+coarser = {}  # order -> the mean peak of the previous (coarser) mesh of the alpha = 50 series
+for c in case_rows:
+    change = ""
+    if c["alpha"] == 50.0:
+        prev = coarser.get(c["order"])
+        change = "" if prev is None else f", {100 * (c['peak_force_N_mean'] / prev - 1):+.1f} % from the coarser mesh"
+        coarser[c["order"]] = c["peak_force_N_mean"]
+    print(f"P{c['order']} h {1e3 * c['h_m']:5.2f} mm alpha {c['alpha']:5g}, {c['seeds']} seeds: peak "
+          f"{c['peak_force_N_mean'] / 1e3:.2f} kN ({c['peak_force_N_min'] / 1e3:.2f}-{c['peak_force_N_max'] / 1e3:.2f}), "
+          f"E_d {c['Ed_J_mean']:.3f} J, major fragments {c['n_major_fragments_mean']:.1f}, wall {c['wall_s_mean']:.0f} s{change}")
+
+# %% [markdown]
 # ## Against h (at the node count of the P2 mesh) and against alpha
 
 # %%
@@ -121,11 +154,16 @@ for c, (key, scale, label) in enumerate(panels):
     for order, marker in ((2, "o"), (1, "s")):
         sel = sorted((r for r in ok if r["order"] == order and r["alpha"] == 50.0), key=lambda r: r["n_nodes"])
         nodes = [r["n_nodes"] for r in sel]
-        axes[0, c].plot(nodes, [scale * r[key] for r in sel], marker, label=f"P{order}, alpha = 50")
+        line = axes[0, c].plot(nodes, [scale * r[key] for r in sel], marker, mfc="none", label=f"P{order}, alpha = 50")
+        mean = [m for m in case_rows if m["order"] == order and m["alpha"] == 50.0]
+        axes[0, c].plot([m["n_nodes"] for m in mean], [scale * m[f"{key}_mean"] for m in mean], "-", color=line[0].get_color(),
+                        label=f"P{order}, mean over the seeds")
     axes[0, c].set_xscale("log")
     axes[0, c].set_xlabel("nodes (broken layout)")
     sel = [r for r in ok if r["order"] == 2 and r["h_m"] == H_ALPHA]
-    axes[1, c].plot([r["alpha"] for r in sel], [scale * r[key] for r in sel], "o")
+    axes[1, c].plot([r["alpha"] for r in sel], [scale * r[key] for r in sel], "o", mfc="none")
+    mean = sorted((m for m in case_rows if m["order"] == 2 and m["h_m"] == H_ALPHA), key=lambda m: m["alpha"])
+    axes[1, c].plot([m["alpha"] for m in mean], [scale * m[f"{key}_mean"] for m in mean], "-", color="C0")
     axes[1, c].set_xscale("log")
     axes[1, c].set_xlabel(f"alpha (P2, h = {H_ALPHA * 1e3:g} mm)")
     for ax in axes[:, c]:
@@ -138,9 +176,10 @@ print(f"wrote {OUT / 'crush_convergence.csv'} and {OUT / 'crush_convergence.png'
 
 # %% [markdown]
 # ## Checks
-# Every run finished and closed its energy balance within 1 % of the work.
+# Every run finished and closed its energy balance within 1 % of the work; every case has all its seeds.
 
 # %%
 assert len(ok) == len(rows), [r for r in rows if r["status"] != "ok"]
 assert all(abs(r["energy_residual_max"]) < 1e-2 for r in ok)
+assert all(c["seeds"] == len(SEEDS) and c["peak_force_N_min"] <= c["peak_force_N_mean"] <= c["peak_force_N_max"] for c in case_rows)
 print("checks passed")
