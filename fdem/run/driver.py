@@ -165,6 +165,9 @@ class Run:
         self._end_stage = False
         self.row_view: Callable | None = None  # an experiment's ordering of the history columns
         self.advance_wall = 0.0  # wall time inside solver.advance (C++), the rest is Python
+        # each term's compute inside those advances (the solver's term_seconds also count the
+        # computes outside them: set-up, energies at history rows)
+        self.advance_term_seconds: dict[str, float] = {}
 
     # --- construction from a configuration -------------------------------------------------------
     @classmethod
@@ -211,9 +214,10 @@ class Run:
         return int(self.solver.steps_done)
 
     def cost_split(self, wall: float) -> dict:
-        """Wall time [s] of this process's run: each term's compute (timed in C++), the bulk forces
-        with the node update (the rest of the C++ advance) and Python between the advances."""
-        terms = {k: float(v) for k, v in self.solver.term_seconds.items()}
+        """Wall time [s] of this process's run: each term's compute inside the advances (timed in
+        C++), the bulk forces with the node update (the rest of the C++ advance) and Python between
+        the advances (the terms' computes outside the advances included)."""
+        terms = {k: self.advance_term_seconds.get(k, 0.0) for k in self.solver.term_seconds}
         return {"terms": terms, "bulk_and_update": self.advance_wall - sum(terms.values()), "python": wall - self.advance_wall}
 
     def describe(self) -> str:
@@ -390,9 +394,11 @@ class Run:
                     nxt = min([end] + [a.next_step(step) for a in acts])
                     if not math.isfinite(nxt):
                         raise ConfigError(f"stage {stage.name!r} has no end: give it steps, a duration or max_steps")
-                    t_adv = wallclock.perf_counter()
+                    t_adv, before = wallclock.perf_counter(), dict(self.solver.term_seconds)
                     self.solver.advance(int(nxt) - step)
                     self.advance_wall += wallclock.perf_counter() - t_adv
+                    for k, v in self.solver.term_seconds.items():  # the terms' share of this advance only
+                        self.advance_term_seconds[k] = self.advance_term_seconds.get(k, 0.0) + float(v - before.get(k, 0.0))
                     bar.update(int(nxt) - step)
                 if stage.exit:
                     stage.exit(self)

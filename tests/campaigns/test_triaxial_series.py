@@ -9,10 +9,6 @@ the rate study starts from the base case's consolidation and shears twice as fas
 numbers are those of fdem.analysis.triaxial.summarize of each history; bad input is one clear
 error."""
 import json
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +20,7 @@ from fdem.analysis import triaxial_series as ts
 from fdem.campaigns import triaxial_series as series
 from fdem.errors import ConfigError
 from fdem.experiments import triaxial
+from mpi_run import mpirun
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 SHORT = [f'triaxial.sample="{SAMPLE}"', "specimen.h=0.02", "material.E=6e9", "triaxial.pressure_ramp=1e-4",
@@ -62,7 +59,6 @@ def killing_run_one(out_dir, start_from):
 
 
 MPI_SCRIPT = """
-import sys
 from fdem import config
 from fdem.campaigns import triaxial_series as series
 sets = {sets!r}
@@ -80,16 +76,16 @@ def runs(tmp_path_factory):
         series.run_series(load(), killed, log=lambda *a: None, run_one=killing_run_one(killed, start_from))
     out["partial"] = sorted(p.name for p in killed.iterdir())
     out["killed"] = (killed, series.run_series(load(), killed, log=lambda *a: None))
-    mpirun = shutil.which("mpirun")
-    if mpirun is not None:
-        script = base / "mpi.py"
-        script.write_text(MPI_SCRIPT.format(sets=SHORT, out=str(base / "mpi")))
-        # a clean environment: this process may itself be an MPI singleton
-        env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}
-        p = subprocess.run([mpirun, "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, str(script)],
-                           capture_output=True, text=True, timeout=900, env=env, cwd=base)
-        out["mpi"] = (base / "mpi", p)
     return out
+
+
+@pytest.fixture(scope="module")
+def mpi_series(tmp_path_factory):
+    """The same series on 2 ranks (its own fixture: a failure here fails only the test that uses it)."""
+    base = tmp_path_factory.mktemp("series-mpi")
+    script = base / "mpi.py"
+    script.write_text(MPI_SCRIPT.format(sets=SHORT, out=str(base / "mpi")))
+    return base / "mpi", mpirun(2, script, cwd=base)
 
 
 def test_the_plan_names_the_runs_and_shares_what_is_the_same():
@@ -110,12 +106,10 @@ def test_the_plan_names_the_runs_and_shares_what_is_the_same():
     assert next(j for j in first if j.name == "p0.40MPa-unbreakable").cfg["cohesive"]["breakable"] == "none"
 
 
-def test_killed_and_resumed_series_equals_the_uninterrupted_one_on_two_ranks(runs):
+def test_killed_and_resumed_series_equals_the_uninterrupted_one_on_two_ranks(runs, mpi_series):
     killed, result = runs["killed"]
     assert "p0.20MPa-unbreakable" in runs["partial"] and "fits.json" not in runs["partial"]
-    if "mpi" not in runs:
-        pytest.skip("mpirun not found")
-    mpi, p = runs["mpi"]
+    mpi, p = mpi_series
     assert p.returncode == 0, p.stderr[-2000:]
     assert (mpi / "series.csv").read_text() == (killed / "series.csv").read_text()
     for name in result["runs"]:

@@ -11,8 +11,6 @@ import argparse
 import csv
 import json
 import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -23,6 +21,7 @@ from fdem.campaigns import weibull_campaign as campaign
 from fdem import config
 from fdem.analysis import weibull
 from fdem.errors import ConfigError, InstabilityError
+from mpi_run import mpirun
 
 M_TRUE, S0_TRUE, D0 = 4.0, 10e6, 0.06  # Weibull modulus, sigma_0 [Pa] at D0 [m] of the fake
 
@@ -248,7 +247,7 @@ def test_similar_meshes_scale_h_with_d_and_a_changed_mesh_size_is_rerun(tmp_path
 
 MPI_SCRIPT = """
 import json, sys
-sys.path.insert(0, {tests!r})
+sys.path[:0] = [{tests!r}, {root!r}]  # this test module, and the tests' shared modules
 from mpi4py import MPI
 from fdem.campaigns import weibull_campaign as campaign
 from test_weibull_campaign import FakeCrush, base_cfg
@@ -259,17 +258,10 @@ assert (res != {{}}) == (MPI.COMM_WORLD.Get_rank() == 0)
 
 def run_mpi_campaign(tmp_path, fake="FakeCrush()"):
     """MPI_SCRIPT with the given fake under mpirun -n 2; (output folder, completed process)."""
-    mpirun = shutil.which("mpirun")
-    if mpirun is None:
-        pytest.skip("mpirun not found")
     out = tmp_path / "mpi"
     script = tmp_path / "campaign_mpi.py"
-    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out)).replace("FakeCrush()", fake))
-    # a clean environment: this process may itself be an MPI singleton
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}
-    p = subprocess.run([mpirun, "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, str(script)],
-                       capture_output=True, text=True, timeout=900, env=env, cwd=tmp_path)
-    return out, p
+    script.write_text(MPI_SCRIPT.format(tests=str(Path(__file__).parent), root=str(Path(__file__).parents[1]), out=str(out)).replace("FakeCrush()", fake))
+    return out, mpirun(2, script, cwd=tmp_path)
 
 
 def test_mpi_two_ranks_match_the_single_process_result(tmp_path):
@@ -290,7 +282,7 @@ def test_mpi_two_ranks_match_the_single_process_result(tmp_path):
 
 def test_mpi_interruption_on_one_rank_ends_the_job_instead_of_hanging(tmp_path):
     out, p = run_mpi_campaign(tmp_path, "FakeCrush(interrupt={3})")  # job 3 is rank 1's
-    assert p.returncode != 0 and "[rank 1] campaign aborted: KeyboardInterrupt" in p.stdout
+    assert p.returncode != 0 and "[rank 1] campaign aborted: KeyboardInterrupt" in p.stdout + p.stderr
     assert not (out / "weibull.json").exists()
 
 

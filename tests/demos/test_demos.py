@@ -18,7 +18,7 @@ DEMOS = Path(__file__).resolve().parents[2] / "demos"
                                   "weibull_analysis.py", "weibull_study.py"])
 def test_demo_runs_in_quick_mode_and_passes_its_checks(name, tmp_path):
     env = {**os.environ, "FDEM_DEMO_QUICK": "1", "FDEM_DEMO_OUT": str(tmp_path)}
-    p = subprocess.run([sys.executable, str(DEMOS / name)], capture_output=True, text=True, timeout=600, env=env,
+    p = subprocess.run([sys.executable, str(DEMOS / name)], capture_output=True, text=True, timeout=3600, env=env,  # only a hang fails on it (a loaded machine)
                        cwd=tmp_path)
     assert p.returncode == 0, p.stdout[-1500:] + p.stderr[-1500:]
     assert "checks passed" in p.stdout

@@ -77,12 +77,19 @@ def test_short_breakable_run_balances_its_energy_and_keeps_the_grains_inside(run
     for f in ("summary.json", "history.csv", "stress_strain.png", "breakage.png", "energy_increments.png",
               "checkpoint.h5", "checkpoint.after-consolidate.h5", "config.toml", "membrane.pvd"):
         assert (folder / f).is_file(), f
-    assert json.loads((folder / "summary.json").read_text())["consolidation_outcome"] in ("consolidated", "time bound")
-    # the wall-time split: every term of the loop, the bulk sweep with the update, Python; it adds up
+    # the consolidation's outcome agrees with its criterion at the stage's last row (bounded at 0.3 ms)
+    last = np.flatnonzero(stages == 0)[-1]
+    met = abs(col["sigma_1_Pa"][last] / 2e5 - 1) < 0.01 and col["Ek_over_W"][last] < 1e-3
+    outcome = json.loads((folder / "summary.json").read_text())["consolidation_outcome"]
+    assert outcome == ("consolidated" if met else "time bound")
+    if not met:
+        assert s["consolidation_time_s"] == pytest.approx(3e-4, rel=1e-3)
+    # the wall-time split: every term of the loop, the bulk sweep with the update, Python; the
+    # terms' time is that inside the advances (never more than the advances' wall time)
     split = s["cost_split_s"]
     assert set(split["terms"]) == {"cohesive", "contact", "membrane", "membrane_contact", "pressure"}
-    parts = [*split["terms"].values(), split["bulk_and_update"], split["python"]]
-    assert min(parts) >= 0 and sum(parts) == pytest.approx(s["wall_s"], rel=1e-9)
+    assert min(split["terms"].values()) > 0 and split["bulk_and_update"] > 0 and split["python"] > 0
+    assert sum(split["terms"].values()) < s["advance_wall_s"] < s["wall_s"]
     # the mass scaling of the slivers (specimen.mass_scaling_quantile = 0.99) is reported
     assert s["mass_scaling_quantile"] == 0.99 and 0 < s["added_mass_fraction"] < 0.01
     # and the step came from the assembled estimate, never above the bounds'

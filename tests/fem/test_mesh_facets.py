@@ -208,7 +208,7 @@ def _gmsh_volume(gmsh, etype):
 def _write(tmp_path, name, build, order=1, reverse_every_other=False):
     """Mesh a model built by build(gmsh) and write it; returns (path, n_tets, volume)."""
     import gmsh
-    gmsh.initialize()
+    gmsh.initialize(readConfigFiles=False)  # no user gmshrc: the same meshes on any machine
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         build(gmsh)
@@ -331,7 +331,7 @@ def test_read_msh_errors(tmp_path):
         meshing.read_msh(bad)
 
     import gmsh
-    gmsh.initialize()
+    gmsh.initialize(readConfigFiles=False)  # no user gmshrc: the same meshes on any machine
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.occ.addRectangle(0, 0, 0, 1, 1)
@@ -376,7 +376,7 @@ def test_bad_particle_of_cell(meshes):
 
 def test_existing_gmsh_session_untouched_and_deterministic():
     import gmsh
-    gmsh.initialize()
+    gmsh.initialize(readConfigFiles=False)  # no user gmshrc: the same meshes on any machine
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("Mesh.MeshSizeMax", 123.0)

@@ -9,10 +9,6 @@ positions are bitwise those of one process, and only the sums over the ranks of 
 the energies differ, in the last bits."""
 
 import json
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,17 +16,9 @@ import pytest
 
 from fdem.errors import ConfigError
 from fdem.parallel.partition import coordinate_bisection
+from mpi_run import mpirun
 
 SCRIPT = Path(__file__).with_name("tiny_sample_run.py")
-
-
-def mpirun(n: int, *args, cwd) -> subprocess.CompletedProcess:
-    exe = shutil.which("mpirun")
-    if exe is None:
-        pytest.skip("mpirun not found")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}  # this process may be an MPI singleton
-    return subprocess.run([exe, "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, *map(str, args)],
-                          capture_output=True, text=True, timeout=900, env=env, cwd=cwd)
 
 
 def run_tiny(tmp_path, ranks: int, mode: str, steps: int) -> dict:

@@ -20,8 +20,11 @@ def build(extra=()):
 @pytest.mark.parametrize("synced", [True, False], ids=["after-a-history-row", "right-after-advance"])
 def test_a_restored_run_continues_bitwise_identically(synced):
     a = build()
-    while a.cohesive.elements.n_broken == 0:  # loaded until CIEs break and contact pairs form
+    for _ in range(500):  # loaded until CIEs break and contact pairs form (bounded: a regression fails, not hangs)
+        if a.cohesive.elements.n_broken:
+            break
         a.solver.advance(200)
+    assert a.cohesive.elements.n_broken > 0
     a.solver.advance(200)
     if synced:
         a.solver.energies()  # the terms computed at x_n, as when a history row was written

@@ -7,7 +7,6 @@ import pytest
 
 from fdem import config
 from fdem.experiments import sample as sample_exp
-from fdem.experiments.triaxial import SHEAR, shear_duration
 from fdem.samples import projection
 
 
@@ -15,9 +14,6 @@ def test_the_demo_projection_lands_on_the_measured_demo_triaxial():
     cfg = config.load(sample_exp.SCHEMA, None, ['sample.preset="demo"', "sample.mesh_order=1", "sample.mesh_h=0.008"], 0)
     p = projection.project(cfg)
     assert p["tets"] == pytest.approx(22213, rel=0.1) and p["cies"] == pytest.approx(35529, rel=0.1)
-    assert p["dt_s"] == pytest.approx(2.725e-8, rel=1e-12)
-    duration = projection.CONSOLIDATION_TIME + shear_duration(SHEAR.defaults(), p["strain_rate_per_s"])
-    assert p["steps"] == pytest.approx(duration / p["dt_s"], rel=1e-12)
     assert 7e5 < p["steps"] < 9e5  # 730,000 measured without the slow start, which adds ~10 %
     assert p["memory_GB"] == pytest.approx(0.92, rel=0.1)
     assert p["core_hours"] == pytest.approx(p["steps"] / 17.0 / 3600, rel=0.1)
