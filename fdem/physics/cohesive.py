@@ -52,7 +52,7 @@ COHESIVE = Section({
     "breakable": Param("all", doc='"all", "none" or comma-separated particle indices ("0,2"); the others are unbreakable',
                        check=_check_breakable),
     "alpha": Param(50.0, "-", "penalty factor of Eq. (4)-(5), k_n = alpha E / l_e, k_s = alpha G / l_e (>> 1)", positive,
-                   "Turon et al. 2007: alpha >= 50 keeps E_eff of Eq. (3) within 2 %"),
+                   "Turon et al. 2007 (alpha >= 50); measured: the crushing peak at 50 is within 2.1 % of that at 500 (docs/convergence.md)"),
     "l_e": Param(0.0, "m", "element size of Eq. (4)-(5); 0 = the mean tet edge length of the breakable particles", nonnegative,
                  "paper Sect. 2.3: the average mesh size"),
     "ft_mean": Param(11e6, "Pa", "mean tensile strength f_t of the CIEs (lognormal)", positive, "docs/sources.md [S1]"),
