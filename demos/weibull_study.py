@@ -30,7 +30,7 @@
 # weibull_study.png, one campaign folder per case (resumable: finished runs are read back;
 # `mpirun -n P` splits each campaign's runs over the ranks).
 #
-# Runtime: ~35 s per run on the 12 mm mesh, ~60 s at 10 mm, on one core; 300 runs, about 4 core-hours.
+# Runtime: ~20-30 s per run on the 12 mm mesh, ~80 s at 10 mm, on a shared core; 300 runs, about 2.5 core-hours.
 # `FDEM_DEMO_QUICK=1`: one size campaign of 3 coarse runs at 2 diameters, ~1 minute.
 
 # %%
