@@ -165,8 +165,8 @@ class Run:
         self._end_stage = False
         self.row_view: Callable | None = None  # an experiment's ordering of the history columns
         self.advance_wall = 0.0  # wall time inside solver.advance (C++), the rest is Python
-        # each term's compute inside those advances (the solver's term_seconds also count the
-        # computes outside them: set-up, energies at history rows)
+        # the terms' compute inside those advances (the solver's term_seconds also count the
+        # computes outside them, at set-up and history rows: cost_split books those out of Python)
         self.advance_term_seconds: dict[str, float] = {}
 
     # --- construction from a configuration -------------------------------------------------------
@@ -214,11 +214,13 @@ class Run:
         return int(self.solver.steps_done)
 
     def cost_split(self, wall: float) -> dict:
-        """Wall time [s] of this process's run: each term's compute inside the advances (timed in
-        C++), the bulk forces with the node update (the rest of the C++ advance) and Python between
-        the advances (the terms' computes outside the advances included)."""
-        terms = {k: self.advance_term_seconds.get(k, 0.0) for k in self.solver.term_seconds}
-        return {"terms": terms, "bulk_and_update": self.advance_wall - sum(terms.values()), "python": wall - self.advance_wall}
+        """Wall time [s] of this process's run: each term's compute (timed in C++; also the computes
+        at history rows, which the next step reuses), the bulk forces with the node update (the rest
+        of the C++ advances) and Python (the rest of the wall time). The parts add up to wall."""
+        terms = {k: float(v) for k, v in self.solver.term_seconds.items()}
+        inside = sum(self.advance_term_seconds.values())
+        return {"terms": terms, "bulk_and_update": self.advance_wall - inside,
+                "python": wall - self.advance_wall - (sum(terms.values()) - inside)}
 
     def describe(self) -> str:
         """One line on the model: the terms that the run has, the time step."""

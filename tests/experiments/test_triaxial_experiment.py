@@ -84,12 +84,13 @@ def test_short_breakable_run_balances_its_energy_and_keeps_the_grains_inside(run
     assert outcome == ("consolidated" if met else "time bound")
     if not met:
         assert s["consolidation_time_s"] == pytest.approx(3e-4, rel=1e-3)
-    # the wall-time split: every term of the loop, the bulk sweep with the update, Python; the
-    # terms' time is that inside the advances (never more than the advances' wall time)
+    # the wall-time split: every term of the loop, the bulk sweep with the update, Python; each
+    # part positive (the terms' computes outside the advances are booked out of Python, not out of
+    # the bulk) and the advances inside the wall time
     split = s["cost_split_s"]
     assert set(split["terms"]) == {"cohesive", "contact", "membrane", "membrane_contact", "pressure"}
     assert min(split["terms"].values()) > 0 and split["bulk_and_update"] > 0 and split["python"] > 0
-    assert sum(split["terms"].values()) < s["advance_wall_s"] < s["wall_s"]
+    assert split["bulk_and_update"] < s["advance_wall_s"] < s["wall_s"]
     # the mass scaling of the slivers (specimen.mass_scaling_quantile = 0.99) is reported
     assert s["mass_scaling_quantile"] == 0.99 and 0 < s["added_mass_fraction"] < 0.01
     # and the step came from the assembled estimate, never above the bounds'
