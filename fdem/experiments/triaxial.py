@@ -209,6 +209,7 @@ class TriaxialTest:
     def __init__(self, cfg: dict, log=print, comm=None):
         """comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel)."""
         self.cfg, self.log = cfg, log
+        self.rank = 0 if comm is None else comm.Get_rank()  # the archive this process restores from a checkpoint
         t, m = cfg["triaxial"], cfg["membrane"]
         self.sample = sample_mod.load(t["sample"])
         sp = cfg["specimen"]
@@ -486,7 +487,7 @@ class TriaxialTest:
             raise ConfigError("fdem triaxial: --resume continues this run's own checkpoint and --start-from shears "
                               "another run's consolidated sample: give one of them")
         if resume:
-            ck = ckpt.read(out_dir / "checkpoint.h5")
+            ck = ckpt.read(out_dir / "checkpoint.h5", rank=self.rank)
             ck.check_config(text)
         elif start_from is not None:
             ck = self.consolidated_start(start_from, text)
@@ -507,7 +508,7 @@ class TriaxialTest:
         path = Path(start_from)
         if path.is_dir():
             path = path / f"checkpoint.after-{CONSOLIDATE}.h5"
-        ck = ckpt.read(path)
+        ck = ckpt.read(path, rank=self.rank)
         pos = ck.state.get("position", {})
         if pos.get("stage") != 1 or pos.get("started_at") is not None:
             raise ConfigError(f"{path}: not a consolidated sample (the checkpoint a run writes when its consolidation ends, "

@@ -34,11 +34,11 @@ def config_digest(config_text: str) -> str:
 
 @dataclass
 class Checkpoint:
-    solver: bytes  # rank 0's archive (the only one of a one-process run)
+    solver: bytes | None  # rank 0's archive (the only one of a one-process run; None if another rank read it)
     state: dict
     config_text: str
     path: Path
-    ranks: list = field(default_factory=list)  # every rank's archive, in rank order (MPI ranks: docs/parallel.md)
+    ranks: list = field(default_factory=list)  # every rank's archive in rank order, None where not read (docs/parallel.md)
 
     def check_config(self, config_text: str) -> None:
         """One clear error when the run to resume has another configuration."""
@@ -57,6 +57,8 @@ class Checkpoint:
         if len(archives) != size:
             raise ConfigError(f"checkpoint {self.path}: written by {len(archives)} MPI rank(s), resumed on {size}; "
                               f"resume on {len(archives)}")
+        if archives[rank] is None:
+            raise ValueError(f"checkpoint {self.path}: rank {rank}'s archive was not read (read(path, rank={rank}))")
         try:
             run.solver.load(archives[rank])
         except ValueError as e:
@@ -65,31 +67,66 @@ class Checkpoint:
 
 def write(path, solver_state: bytes, state: dict, config_text: str, comm=None) -> Path:
     """Writes the checkpoint atomically (a reader never sees half a file). comm: the MPI ranks
-    of a distributed run (collective): rank 0 writes every rank's archive into the one file."""
+    of a distributed run (collective). With h5py's MPI build (Debian's python3-h5py-mpi, loaded
+    under mpirun) every rank writes its own archive into the one file, in parallel (the `mpio`
+    driver); without it rank 0 gathers the archives and writes them. Either way the file is the
+    same: `solver` (rank 0), `solver_rank1`, ..., and rank 0's state and configuration."""
     import h5py
 
-    archives = [solver_state] if comm is None or comm.Get_size() == 1 else comm.gather(solver_state, root=0)
     path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    if comm is not None and comm.Get_size() > 1 and h5py.get_config().mpi:
+        return _write_parallel(path, tmp, solver_state, state, config_text, comm)
+    archives = [solver_state] if comm is None or comm.Get_size() == 1 else comm.gather(solver_state, root=0)
     if comm is not None and comm.Get_rank() != 0:
         comm.barrier()  # the file is complete when write returns, on every rank
         return path
-    tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["config"] = config_text
-        f.attrs["config_sha256"] = config_digest(config_text)
-        f.attrs["ranks"] = len(archives)
-        f.create_dataset("solver", data=np.frombuffer(archives[0], dtype=np.uint8))
-        for r, a in enumerate(archives[1:], start=1):
-            f.create_dataset(f"solver_rank{r}", data=np.frombuffer(a, dtype=np.uint8))
-        f.attrs["state"] = json.dumps(state, allow_nan=True)
+        _put_attrs(f, state, config_text, len(archives), "serial")
+        for r, a in enumerate(archives):
+            f.create_dataset(archive_name(r), data=np.frombuffer(a, dtype=np.uint8))
     os.replace(tmp, path)
     if comm is not None and comm.Get_size() > 1:
         comm.barrier()
     return path
 
 
-def read(path) -> Checkpoint:
+def archive_name(rank: int) -> str:
+    return "solver" if rank == 0 else f"solver_rank{rank}"
+
+
+def _put_attrs(f, state: dict, config_text: str, ranks: int, io: str) -> None:
+    f.attrs["format"] = FORMAT
+    f.attrs["config"] = config_text
+    f.attrs["config_sha256"] = config_digest(config_text)
+    f.attrs["ranks"] = ranks
+    f.attrs["io"] = io  # how it was written: "serial" (one writer) or "mpio" (every rank its archive)
+    f.attrs["state"] = json.dumps(state, allow_nan=True)
+
+
+def _write_parallel(path: Path, tmp: Path, solver_state: bytes, state: dict, config_text: str, comm) -> Path:
+    """Every rank writes its archive (independent I/O); the file's metadata (datasets and
+    attributes) is created collectively, from rank 0's state and configuration."""
+    import h5py
+
+    rank, n = comm.Get_rank(), comm.Get_size()
+    sizes = comm.allgather(len(solver_state))
+    state, config_text = comm.bcast((state, config_text) if rank == 0 else None, root=0)
+    with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
+        _put_attrs(f, state, config_text, n, "mpio")
+        sets = [f.create_dataset(archive_name(r), shape=(sizes[r],), dtype=np.uint8) for r in range(n)]
+        if sizes[rank]:
+            sets[rank][:] = np.frombuffer(solver_state, dtype=np.uint8)
+    comm.barrier()  # every rank's archive is in the file
+    if rank == 0:
+        os.replace(tmp, path)
+    comm.barrier()
+    return path
+
+
+def read(path, rank: int | None = None) -> Checkpoint:
+    """The checkpoint at path. rank: the MPI rank that will restore it (loads that rank's archive
+    only; the others stay None); None loads every rank's."""
     import h5py
 
     path = Path(path)
@@ -99,14 +136,14 @@ def read(path) -> Checkpoint:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != FORMAT:
                 raise ConfigError(f"checkpoint {path}: not an fdem checkpoint (format {f.attrs.get('format')!r})")
-            solver = bytes(np.asarray(f["solver"], dtype=np.uint8).tobytes())
             n = int(f.attrs.get("ranks", 1))
-            ranks = [solver] + [bytes(np.asarray(f[f"solver_rank{r}"], dtype=np.uint8).tobytes()) for r in range(1, n)]
+            ranks = [bytes(np.asarray(f[archive_name(r)], dtype=np.uint8).tobytes()) if rank is None or r == rank else None
+                     for r in range(n)]
             state = json.loads(f.attrs["state"])
             config_text = str(f.attrs["config"])
     except (OSError, KeyError, ValueError) as e:
         raise ConfigError(f"checkpoint {path} is unreadable or incomplete ({type(e).__name__}: {e})") from None
-    return Checkpoint(solver=solver, state=state, config_text=config_text, path=path, ranks=ranks)
+    return Checkpoint(solver=ranks[0], state=state, config_text=config_text, path=path, ranks=ranks)
 
 
 @dataclass

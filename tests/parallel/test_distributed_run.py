@@ -103,7 +103,12 @@ def test_a_single_particle_cannot_be_split_over_two_ranks(tmp_path):
 
 
 def test_a_checkpoint_of_two_ranks_restarts_on_two_ranks_bitwise(tmp_path):
+    """Each rank writes its own archive into the one file (h5py's MPI build, a Debian package of
+    debian-packages.txt) and reads back only its own."""
     d = run_tiny(tmp_path, 2, "restart", 600)
+    assert bool(d["h5py_mpi"]), "h5py without MPI under mpirun: install python3-h5py-mpi (debian-packages.txt)"
+    assert str(d["io"]) == "mpio"
+    assert d["read"].tolist() == [True, False]  # rank 0 read its archive only
     assert d["broken"][0] > 0 and d["broken"][0] == d["broken"][1]
     np.testing.assert_array_equal(d["xb"], d["xa"])
     np.testing.assert_array_equal(d["eb"], d["ea"])

@@ -56,13 +56,19 @@ def restart(out: str, steps: int, comm) -> None:
     a.solver.advance(steps)
     xa, ea = a.positions(), a.energies()
     b = build("press", comm)
-    ckpt.read(path).restore(b)
+    ck = ckpt.read(path, rank=comm.Get_rank())  # this rank's archive only
+    ck.restore(b)
     b.solver.advance(steps)
     xb, eb = b.positions(), b.energies()
     broken = np.array([a.broken_cie().sum(), b.broken_cie().sum()])  # collective: every rank
     if comm.Get_rank() == 0:
         keys = sorted(k for k in ea if k != "terms")
-        np.savez(out, xa=xa, xb=xb, ea=np.array([ea[k] for k in keys]), eb=np.array([eb[k] for k in keys]), broken=broken)
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            io = str(f.attrs["io"])
+        np.savez(out, xa=xa, xb=xb, ea=np.array([ea[k] for k in keys]), eb=np.array([eb[k] for k in keys]), broken=broken,
+                 io=io, h5py_mpi=h5py.get_config().mpi, read=np.array([a is not None for a in ck.ranks]))
 
 
 def main(out: str, mode: str, steps: int) -> None:
