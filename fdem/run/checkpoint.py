@@ -67,7 +67,7 @@ class Checkpoint:
 
 def write(path, solver_state: bytes, state: dict, config_text: str, comm=None) -> Path:
     """Writes the checkpoint atomically (a reader never sees half a file). comm: the MPI ranks
-    of a distributed run (collective). With h5py's MPI build (Debian's python3-h5py-mpi, loaded
+    of a distributed run (collective; the file is rank 0's path). With h5py's MPI build (Debian's python3-h5py-mpi, loaded
     under mpirun) every rank writes its own archive into the one file, in parallel (the `mpio`
     driver); without it rank 0 gathers the archives and writes them. Either way the file is the
     same: `solver` (rank 0), `solver_rank1`, ..., and rank 0's state and configuration."""
@@ -111,7 +111,9 @@ def _write_parallel(path: Path, tmp: Path, solver_state: bytes, state: dict, con
 
     rank, n = comm.Get_rank(), comm.Get_size()
     sizes = comm.allgather(len(solver_state))
-    state, config_text = comm.bcast((state, config_text) if rank == 0 else None, root=0)
+    # rank 0's file: the other ranks of a run are handed their scratch folder's path, and an
+    # MPI file opened under different names on the ranks hangs in MPI_File_open (Open MPI 4.1)
+    path, tmp, state, config_text = comm.bcast((path, tmp, state, config_text) if rank == 0 else None, root=0)
     with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
         _put_attrs(f, state, config_text, n, "mpio")
         sets = [f.create_dataset(archive_name(r), shape=(sizes[r],), dtype=np.uint8) for r in range(n)]

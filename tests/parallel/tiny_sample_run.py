@@ -52,7 +52,10 @@ def restart(out: str, steps: int, comm) -> None:
     a = build("press", comm)
     a.solver.advance(steps)
     path = Path(out).with_suffix(".h5")
-    ckpt.write(path, a.solver.save(), {"note": "test"}, "config", comm=comm)
+    # as in a run: the other ranks hand over their scratch folder's path; the file is rank 0's
+    given = path if comm.Get_rank() == 0 else path.with_name(f"scratch-rank{comm.Get_rank()}.h5")
+    ckpt.write(given, a.solver.save(), {"note": "test"}, "config", comm=comm)
+    assert not given.exists() or comm.Get_rank() == 0
     a.solver.advance(steps)
     xa, ea = a.positions(), a.energies()
     b = build("press", comm)
