@@ -104,7 +104,7 @@ TRIAXIAL = Section({
     "pressure_ramp": Param(1e-3, "s", "the pressure rises smoothly from 0 over this time", positive,
                            "ours: ~25 axial wave transits of the demo sample (docs/triaxial.md)"),
     "consolidation_tolerance": Param(0.01, "-", "consolidated when |sigma_a / p - 1| is below this", interval(0.0, 1.0, False, True),
-                                     "issue 12: 1 %"),
+                                     "ours: the platen stress within 1 % of the pressure"),
     "consolidation_rest": Param(1e-3, "-", "... and E_k / W below this", positive, "ours"),
     "consolidation_max_time": Param(0.02, "s", "bound of the consolidation's simulated time", positive, "ours"),
     "consolidation_damping": Param(1000.0, "1/s", "mass-proportional damping while consolidating (preparation)", nonnegative,
@@ -117,7 +117,7 @@ TRIAXIAL = Section({
     "membrane_gap": Param(1e-4, "m", "clearance between the outermost particle node and the membrane's inner face as installed",
                           nonnegative, "ours"),
     "checkpoint_minutes": Param(5.0, "min", "wall time between checkpoints inside a stage (0: at every history row)",
-                                nonnegative, "issue 12: every few minutes"),
+                                nonnegative, "ours: a killed run loses at most a few minutes"),
 }, doc="The triaxial test's set-up and consolidation (fdem.experiments.triaxial).", validate=_check_triaxial)
 
 def _check_shear(sh: dict, cfg: dict) -> None:
@@ -131,7 +131,7 @@ def _check_shear(sh: dict, cfg: dict) -> None:
 
 SHEAR = Section({
     "inertial_number": Param(1e-2, "-", "inertial number I = eps_dot d50 sqrt(rho / p) of the shearing (sets the rate)", positive,
-                             "triaxial-notes: the paper's implied I ~ 1e-2; quasi-static below ~1e-3 (GDR MiDi 2004)"),
+                             "derived: the paper's implied I ~ 1e-2 (sources.md, 'The shearing rate'); quasi-static below ~1e-3 (GDR MiDi 2004, [S40])"),
     "strain_rate": Param(0.0, "1/s", "axial strain rate; 0 = from the inertial number", nonnegative),
     "ramp_strain": Param(5e-4, "-", "the platen speed rises smoothly over about this axial strain", nonnegative, "ours"),
     "start_strain": Param(1.5e-3, "-", "axial strain sheared first at start_rate_factor x the rate (a quasi-static start, where "

@@ -54,8 +54,8 @@ def _check_membrane(m: dict, cfg: dict) -> None:
 
 MEMBRANE_CONTACT = Section({
     "friction": Param(0.5, "-", "Coulomb coefficient between the membrane and the particles", nonnegative,
-                      "assumption: rubber pressed on rock grips (compression-shell theory assumes it moves with the sample, "
-                      "triaxial-notes 3.8); the paper gives no value"),
+                      "assumption: rubber pressed on rock grips (the compression-shell correction, sources.md [S34], assumes it "
+                      "moves with the sample); the paper gives no value"),
     "penalty": Param(100.0, "-", "contact penalty K = penalty x E_m / t0 [Pa/m], E_m = 3 mu0 the rubber's Young's modulus: the "
                      "skin closes fully at a contact pressure of penalty x E_m / 2 (63 MPa by default)", positive,
                      "choice: 1.6 MPa closes 2.5 % of the skin; contact alone dt 1.6e-6 s, with 5 mm rock elements (2.5e-7 s) "
@@ -74,17 +74,17 @@ MEMBRANE = Section({
     "law": Param("ogden", doc='the rubber: "ogden" (3-term Ogden) or "neo-hookean"', check=one_of("ogden", "neo-hookean"),
                  source="paper Sect. 4.2 (Ogden)"),
     "ogden_mu": Param([0.63e6, 0.0012e6, -0.01e6], "Pa", "Ogden mu_p (a term with mu_p = 0 is left out)", finite,
-                      "Ogden 1972's fit to Treloar's data (triaxial-notes 3.7)"),
-    "ogden_alpha": Param([1.3, 5.0, -2.0], "-", "Ogden alpha_p", finite, "Ogden 1972's fit to Treloar's data (triaxial-notes 3.7)"),
+                      "Ogden 1972's fit to Treloar's data (sources.md [S25], [S26])"),
+    "ogden_alpha": Param([1.3, 5.0, -2.0], "-", "Ogden alpha_p", finite, "Ogden 1972's fit to Treloar's data (sources.md [S25], [S26])"),
     "shear_modulus": Param(0.4225e6, "Pa", "neo-Hookean shear modulus mu (law = neo-hookean)", positive,
                            "mu0 = 1/2 sum mu_p alpha_p of the Ogden default"),
     "thickness": Param(2e-3, "m", "reference thickness t0", positive,
                        "assumption for a 300 mm sample: 1 % of D is the usual cap (ASTM D4767, unconfirmed); "
-                       "no source gave the rockfill value (triaxial-notes 3.7)"),
+                       "no source gave the rockfill value"),
     "density": Param(930.0, "kg/m^3", "density of the rubber", positive, "natural rubber, specific gravity 0.93 (Thermopedia)"),
     "tension_field": Param(True, doc="relaxed (wrinkling) energy: the membrane carries no compression; false = the plain law"),
     "edge_length": Param(5e-3, "m", "target edge length of the structured membrane mesh", positive,
-                         "triaxial-notes 3.3 (5 mm: about d_min/2 of the paper's 9-27 mm grains)"),
+                         "ours (5 mm: about d_min/2 of the paper's 9-27 mm grains)"),
     "n_theta": Param(0, "-", "columns of the mesh around the axis (even); 0 = from edge_length", at_least(0)),
     "n_z": Param(0, "-", "rows of the mesh along the axis (the two end rows included); 0 = from edge_length", at_least(0)),
     "end_row_height": Param(1e-3, "m", "height of the first and last rows, at the clamped rings (the clamps take the "
@@ -327,7 +327,7 @@ class Membrane(Term):
 
     def ring_force(self, which: str = "top") -> np.ndarray:
         """The membrane's force on the clamped ring ("top" or "bottom") at the last compute [N]:
-        the membrane force on its platen, to subtract from the platen force (triaxial-notes 3.8)."""
+        the membrane force on its platen, to subtract from the platen force (Henkel and Gilbert's correction, sources.md [S34])."""
         return np.asarray(self.kernel.resultant_force(self.top if which == "top" else self.bottom))
 
     def columns(self, run, e: dict) -> dict:

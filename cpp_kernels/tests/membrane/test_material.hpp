@@ -1,5 +1,5 @@
 // The membrane materials shared by the law and element tests: Ogden (1972)'s fit to Treloar's
-// data, mu = (0.63, 0.0012, -0.01) MPa, alpha = (1.3, 5, -2) (research/triaxial-notes.md 3.7),
+// data, mu = (0.63, 0.0012, -0.01) MPa, alpha = (1.3, 5, -2) (docs/sources.md [S25], [S26]),
 // and the neo-Hookean law with the same initial shear modulus mu0 = 0.4225 MPa; latex-like
 // thickness 1 mm and density 1100 kg/m^3.
 #pragma once
