@@ -67,10 +67,11 @@ class Checkpoint:
 
 def write(path, solver_state: bytes, state: dict, config_text: str, comm=None) -> Path:
     """Writes the checkpoint atomically (a reader never sees half a file). comm: the MPI ranks
-    of a distributed run (collective; the file is rank 0's path). With h5py's MPI build (Debian's python3-h5py-mpi, loaded
-    under mpirun) every rank writes its own archive into the one file, in parallel (the `mpio`
-    driver); without it rank 0 gathers the archives and writes them. Either way the file is the
-    same: `solver` (rank 0), `solver_rank1`, ..., and rank 0's state and configuration."""
+    of a distributed run (collective; the file is at rank 0's path). With h5py's MPI build
+    (Debian's python3-h5py-mpi, loaded under mpirun) every rank writes its own archive into the
+    one file, in parallel (the `mpio` driver); without it rank 0 gathers the archives and writes
+    them. Either way the file holds `solver` (rank 0), `solver_rank1`, ... and rank 0's state
+    and configuration."""
     import h5py
 
     path = Path(path)
