@@ -1,7 +1,7 @@
 """Checkpoints of a run: the whole state in one HDF5 file (docs/triaxial.md, "Checkpoints").
 
     checkpoint.write(path, run, state={...}, config_text=text)    # atomic: path.tmp, then rename
-    ck = checkpoint.read(path)                                      # ck.solver, ck.state, ck.config_text
+    ck = checkpoint.read(path)                                      # ck.ranks, ck.state, ck.config_text
     ck.restore(run)                                                 # a run built from the same config
 
 The C++ side (solver::ExplicitSolver::save) archives positions, velocities, loads, prescribed
@@ -34,11 +34,10 @@ def config_digest(config_text: str) -> str:
 
 @dataclass
 class Checkpoint:
-    solver: bytes | None  # rank 0's archive (the only one of a one-process run; None if another rank read it)
+    ranks: list  # every rank's solver archive in rank order (one for one process), None where not read (docs/parallel.md)
     state: dict
     config_text: str
     path: Path
-    ranks: list = field(default_factory=list)  # every rank's archive in rank order, None where not read (docs/parallel.md)
 
     def check_config(self, config_text: str) -> None:
         """One clear error when the run to resume has another configuration."""
@@ -53,7 +52,7 @@ class Checkpoint:
         MPI ranks each rank its own, on as many ranks as wrote it."""
         part = getattr(run, "partition", None)
         size, rank = (1, 0) if part is None else (part.size, part.rank)
-        archives = self.ranks or [self.solver]
+        archives = self.ranks
         if len(archives) != size:
             raise ConfigError(f"checkpoint {self.path}: written by {len(archives)} MPI rank(s), resumed on {size}; "
                               f"resume on {len(archives)}")
@@ -75,9 +74,9 @@ def write(path, solver_state: bytes, state: dict, config_text: str, comm=None) -
     import h5py
 
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     if comm is not None and comm.Get_size() > 1 and h5py.get_config().mpi:
-        return _write_parallel(path, tmp, solver_state, state, config_text, comm)
+        return _write_parallel(path, solver_state, state, config_text, comm)
+    tmp = _tmp(path)
     archives = [solver_state] if comm is None or comm.Get_size() == 1 else comm.gather(solver_state, root=0)
     if comm is not None and comm.Get_rank() != 0:
         comm.barrier()  # the file is complete when write returns, on every rank
@@ -90,6 +89,10 @@ def write(path, solver_state: bytes, state: dict, config_text: str, comm=None) -
     if comm is not None and comm.Get_size() > 1:
         comm.barrier()
     return path
+
+
+def _tmp(path: Path) -> Path:
+    return path.with_name(path.name + ".tmp")
 
 
 def archive_name(rank: int) -> str:
@@ -105,7 +108,7 @@ def _put_attrs(f, state: dict, config_text: str, ranks: int, io: str) -> None:
     f.attrs["state"] = json.dumps(state, allow_nan=True)
 
 
-def _write_parallel(path: Path, tmp: Path, solver_state: bytes, state: dict, config_text: str, comm) -> Path:
+def _write_parallel(path: Path, solver_state: bytes, state: dict, config_text: str, comm) -> Path:
     """Every rank writes its archive (independent I/O); the file's metadata (datasets and
     attributes) is created collectively, from rank 0's state and configuration."""
     import h5py
@@ -114,7 +117,8 @@ def _write_parallel(path: Path, tmp: Path, solver_state: bytes, state: dict, con
     sizes = comm.allgather(len(solver_state))
     # rank 0's file: the other ranks of a run are handed their scratch folder's path, and an
     # MPI file opened under different names on the ranks hangs in MPI_File_open (Open MPI 4.1)
-    path, tmp, state, config_text = comm.bcast((path, tmp, state, config_text) if rank == 0 else None, root=0)
+    path, state, config_text = comm.bcast((path, state, config_text) if rank == 0 else None, root=0)
+    tmp = _tmp(path)
     with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
         _put_attrs(f, state, config_text, n, "mpio")
         sets = [f.create_dataset(archive_name(r), shape=(sizes[r],), dtype=np.uint8) for r in range(n)]
@@ -146,7 +150,7 @@ def read(path, rank: int | None = None) -> Checkpoint:
             config_text = str(f.attrs["config"])
     except (OSError, KeyError, ValueError) as e:
         raise ConfigError(f"checkpoint {path} is unreadable or incomplete ({type(e).__name__}: {e})") from None
-    return Checkpoint(solver=ranks[0], state=state, config_text=config_text, path=path, ranks=ranks)
+    return Checkpoint(ranks=ranks, state=state, config_text=config_text, path=path)
 
 
 @dataclass
