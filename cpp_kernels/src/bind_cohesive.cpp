@@ -84,6 +84,16 @@ void bind_cohesive(py::module_ m) {
             for (py::ssize_t i = 0; i < mass.size(); ++i) require(mass.data()[i] > 0.0, "masses must be positive");
             return e.omega2_single_spring(mass.data());
           })
+      .def("pack_records", [](const cohesive::Elements& e, carray<std::int32_t> idx) {
+            std::vector<std::uint8_t> out;
+            e.pack_records(idx.data(), idx.size(), out);
+            return py::bytes(reinterpret_cast<const char*>(out.data()), out.size());
+          }, py::arg("cies"), "the state of these CIEs as fixed-size records (MPI migration, docs/parallel.md)")
+      .def("unpack_records", [](cohesive::Elements& e, py::bytes b, carray<std::int32_t> idx) {
+            const std::string v = b;
+            e.unpack_records(reinterpret_cast<const std::uint8_t*>(v.data()), v.size(), idx.data(), idx.size());
+          }, py::arg("records"), py::arg("cies"), "sets these CIEs' state from pack_records of the same kind of CIEs")
+      .def_property_readonly("record_bytes", &cohesive::Elements::record_bytes)
       .def_property_readonly("n_cie", [](const cohesive::Elements& e) { return e.n_cie; })
       .def_property_readonly("n_nodes", [](const cohesive::Elements& e) { return e.n_nodes; })
       .def_property_readonly("nfn", [](const cohesive::Elements& e) { return e.nfn; })

@@ -48,6 +48,22 @@ void bind_contact(py::module_ m) {
             d.set_partition(c, particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size());
           }, py::arg("comm"), py::arg("particle_owner"), py::arg("cie_global"),
            "distribute over the ranks of comm (docs/parallel.md): the rank of each particle, this rank's CIEs in the topology's numbering")
+      .def("repartition", [](contact::Driver& d, carray<std::int32_t> particle_owner, carray<std::int32_t> cie_global) {
+            d.repartition(particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size());
+          }, py::arg("particle_owner"), py::arg("cie_global"),
+           "MPI migration (docs/parallel.md): the particles' new ranks and this rank's CIEs now; then merge_couples, attach_cohesive")
+      .def("couple_records", [](const contact::Driver& d) {
+            const std::vector<std::uint8_t> b = d.couple_records();
+            return py::bytes(reinterpret_cast<const char*>(b.data()), b.size());
+          }, "this rank's couples and friction springs (MPI migration)")
+      .def("merge_couples", [](contact::Driver& d, const std::vector<py::bytes>& parts) {
+            std::vector<std::vector<std::uint8_t>> p;
+            for (const py::bytes& b : parts) {
+              const std::string s = b;
+              p.emplace_back(s.begin(), s.end());
+            }
+            d.merge_couples(p);
+          }, py::arg("parts"), "every rank's couple_records in rank order: this rank keeps its couples (after repartition)")
       .def_property_readonly("distributed", &contact::Driver::distributed)
       .def_property_readonly("n_ghost_nodes", &contact::Driver::n_ghost_nodes, "nodes of other ranks this rank reads at every step")
       .def("attach_cohesive", &contact::Driver::attach_cohesive, py::arg("cohesive"),

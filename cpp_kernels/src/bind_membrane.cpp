@@ -131,6 +131,21 @@ void bind_membrane(py::module_ m) {
            "contact of the membrane triangles with the particle surface triangles (both (n, 3), outward) on a layout with reference positions X")
       .def("set_partition", &membrane::ParticleContact::set_partition, py::arg("comm"),
            "MPI ranks (docs/parallel.md): the membrane nodes' contact forces summed over the ranks at every step")
+      .def("couple_records", [](const membrane::ParticleContact& c) {
+            const std::vector<std::uint8_t> b = c.couple_records();
+            return py::bytes(reinterpret_cast<const char*>(b.data()), b.size());
+          }, "this rank's couples and friction springs (MPI migration)")
+      .def("migrate", [](membrane::ParticleContact& c, const std::vector<py::bytes>& parts, carray<std::uint8_t> own, carray<std::int32_t> tri) {
+            require(own.size() == c.term_nodes(), "own must have one flag per node");
+            require(tri.size() == 0 || (tri.ndim() == 2 && tri.shape(1) == 3), "particle triangles must be (n, 3) node ids");
+            std::vector<std::vector<std::uint8_t>> p;
+            for (const py::bytes& b : parts) {
+              const std::string s = b;
+              p.emplace_back(s.begin(), s.end());
+            }
+            c.migrate(p, own.data(), tri.data(), tri.size() / 3);
+          }, py::arg("parts"), py::arg("own"), py::arg("triangles"),
+           "MPI migration (docs/parallel.md): this rank's particle surface now and its couples among every rank's couple_records")
       .def("set_particle_surface", [](membrane::ParticleContact& c, carray<std::int32_t> tri) {
             require(tri.size() == 0 || (tri.ndim() == 2 && tri.shape(1) == 3), "particle triangles must be (n, 3) node ids");
             c.set_particle_surface(tri.data(), tri.size() / 3);

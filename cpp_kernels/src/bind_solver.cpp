@@ -34,6 +34,20 @@ void bind_solver(py::module_ m) {
             s.set_owned_nodes(owned.data(), book_shared);
           }, py::arg("owned"), py::arg("book_shared"),
            "MPI ranks (docs/parallel.md): 0 another rank's node, 1 own, 2 shared (advanced by every rank, its energies booked where book_shared); before initialise()")
+      .def("redistribute", [](solver::ExplicitSolver& s, std::vector<bulk::Elements> blocks, carray<std::uint8_t> owned, bool book_shared,
+                              carray<double> x, carray<double> v, carray<double> xref, bool before_load) {
+            require(owned.size() == s.n_nodes(), "owned must have one flag per node");
+            require(x.size() == s.n_dofs() && v.size() == s.n_dofs() && xref.size() == s.n_dofs(), "x, v and xref must be (n_nodes, 3)");
+            s.redistribute(std::move(blocks), owned.data(), book_shared, x.data(), v.data(), xref.data(), before_load);
+          }, py::arg("blocks"), py::arg("owned"), py::arg("book_shared"), py::arg("x"), py::arg("v_half"), py::arg("x_ref_load"),
+           py::arg("before_load") = false,
+           "MPI migration (docs/parallel.md): this rank's bulk blocks and node flags now, every node's x_n, v_{n-1/2} and load reference; between steps only")
+      .def("replace_term", &solver::ExplicitSolver::replace_term, py::arg("k"), py::arg("term"),
+           "term k becomes `term` (this rank's share after a migration)")
+      .def_property_readonly("x_ref_load", [](py::object self) { return view3(self.cast<solver::ExplicitSolver&>().load_reference(), self); },
+                             "the reference positions of the constant loads' work, W = f . (x - x_ref)")
+      .def_property_readonly("terms_current", &solver::ExplicitSolver::terms_computed,
+                             "this step's terms have computed (a sync since the last step)")
       .def("set_term_weight", &solver::ExplicitSolver::set_term_weight, py::arg("term"), py::arg("weight"),
            "weight of term k's energies in energies() (0 on all ranks but one for a term every rank computes alike)")
       .def_property_readonly("fused", &solver::ExplicitSolver::fused, "every node in at most one bulk cell: one sweep per step")

@@ -21,6 +21,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <stdexcept>
@@ -332,6 +333,57 @@ struct Elements : core::ForceTerm {
     a.get(fracture_energy);
     a.get(friction_energy);
     a.get(point_force);
+  }
+
+  // Migration between MPI ranks (docs/parallel.md, "Migration"): the state of single CIEs as
+  // records of a fixed size (the members save() writes, one CIE's share of each), and back.
+  std::size_t record_bytes() const {
+    const std::size_t p = static_cast<std::size_t>(nfn);
+    return p * sizeof(cohesive::State) + 4 + 4 * sizeof(double) + 3 * p * sizeof(double);
+  }
+  /// Appends the records of CIEs idx[0..n) to out.
+  void pack_records(const std::int32_t* idx, std::ptrdiff_t n, std::vector<std::uint8_t>& out) const {
+    const std::size_t p = static_cast<std::size_t>(nfn), r = record_bytes();
+    std::size_t at = out.size();
+    out.resize(at + r * static_cast<std::size_t>(n));
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+      const std::size_t k = checked(idx[i]);
+      auto put = [&](const void* src, std::size_t bytes) {
+        std::memcpy(out.data() + at, src, bytes);
+        at += bytes;
+      };
+      put(&state[k * p], p * sizeof(cohesive::State));
+      put(&broken[k], 1);
+      put(&free_face[2 * k], 2);
+      put(&softened[k], 1);
+      for (const std::vector<double>* v : {&break_time, &psi, &fracture_energy, &friction_energy}) put(&(*v)[k], sizeof(double));
+      put(&point_force[3 * k * p], 3 * p * sizeof(double));
+    }
+  }
+  /// Sets CIEs idx[0..n) from n records (pack_records of CIEs of the same law and point count).
+  void unpack_records(const std::uint8_t* in, std::size_t bytes, const std::int32_t* idx, std::ptrdiff_t n) {
+    const std::size_t p = static_cast<std::size_t>(nfn), r = record_bytes();
+    if (bytes != r * static_cast<std::size_t>(n))
+      throw std::invalid_argument("cohesive: " + std::to_string(bytes) + " bytes of records for " + std::to_string(n) + " CIEs of " + std::to_string(r));
+    std::size_t at = 0;
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+      const std::size_t k = checked(idx[i]);
+      auto get = [&](void* dst, std::size_t b) {
+        std::memcpy(dst, in + at, b);
+        at += b;
+      };
+      get(&state[k * p], p * sizeof(cohesive::State));
+      get(&broken[k], 1);
+      get(&free_face[2 * k], 2);
+      get(&softened[k], 1);
+      for (std::vector<double>* v : {&break_time, &psi, &fracture_energy, &friction_energy}) get(&(*v)[k], sizeof(double));
+      get(&point_force[3 * k * p], 3 * p * sizeof(double));
+    }
+  }
+
+  std::size_t checked(std::int32_t k) const {
+    if (k < 0 || k >= n_cie) throw std::invalid_argument("cohesive: no CIE " + std::to_string(k) + " (" + std::to_string(n_cie) + " here)");
+    return static_cast<std::size_t>(k);
   }
 
   double stored_energy() const { return core::deterministic_sum(psi.data(), n_cie); }

@@ -31,6 +31,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "fdem/contact/broad_phase.hpp"
@@ -133,13 +134,86 @@ class Driver : public core::ForceTerm {
   void set_partition(const parallel::Communicator& c, const std::int32_t* particle_owner, std::ptrdiff_t n_particles,
                      const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
     if (c.serial()) return;
+    check_owners(particle_owner, n_particles, c);
+    comm_ = c;
+    distributed_ = true;
+    assign_owners(particle_owner, cie_global, n_cie_local);
+    removed_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
+    softened_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
+    dirty_ = true;
+  }
+  /// A migration (docs/parallel.md, "Migration"): the particles' ranks are now particle_owner,
+  /// this rank's CIEs cie_global (attach_cohesive then takes the new ones). The CIE flags of the
+  /// last search are kept; the couples are those of merge_couples; the next update searches.
+  void repartition(const std::int32_t* particle_owner, std::ptrdiff_t n_particles, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
+    if (!distributed_) throw std::logic_error("contact: repartition of a driver that is not distributed (set_partition first)");
+    check_owners(particle_owner, n_particles, comm_);
+    assign_owners(particle_owner, cie_global, n_cie_local);
+    cie_.reset();
+    dirty_ = true;
+  }
+  /// This rank's couples with their friction springs (tet pairs and platen pairs), as bytes for
+  /// merge_couples on the ranks of a migration.
+  std::vector<std::uint8_t> couple_records() const {
+    core::Archive a;
+    a.put(pairs_);
+    save_states(a, fric_);
+    a.put(ppairs_);
+    save_states(a, pfric_);
+    return std::move(a.bytes);
+  }
+  /// The couples of every rank (couple_records, in rank order), after repartition: this rank
+  /// keeps those with an element of its own, a couple computed on two ranks once (the springs
+  /// are alike). The next update's search carries their springs over as after any search.
+  void merge_couples(const std::vector<std::vector<std::uint8_t>>& parts) {
+    std::vector<std::pair<CandidatePair, FrictionState>> tt;
+    std::vector<std::pair<PlatenPair, FrictionState>> tp;
+    for (const auto& bytes : parts) {
+      core::Archive a(bytes);
+      std::vector<CandidatePair> p;
+      std::vector<PlatenPair> pp;
+      std::vector<FrictionState> f, pf;
+      a.get(p);
+      load_states(a, f);
+      a.get(pp);
+      load_states(a, pf);
+      if (!a.done() || f.size() != p.size() || pf.size() != pp.size()) throw std::invalid_argument("contact: malformed couple records");
+      for (std::size_t q = 0; q < p.size(); ++q)
+        if (owned(p[q].i) || owned(p[q].j)) tt.emplace_back(p[q], f[q]);
+      for (std::size_t q = 0; q < pp.size(); ++q)
+        if (owned(pp[q].elem)) tp.emplace_back(pp[q], pf[q]);
+    }
+    auto by_key = [](const auto& a, const auto& b) { return a.first < b.first; };
+    auto same = [](const auto& a, const auto& b) { return a.first == b.first; };
+    std::stable_sort(tt.begin(), tt.end(), by_key);
+    tt.erase(std::unique(tt.begin(), tt.end(), same), tt.end());
+    std::stable_sort(tp.begin(), tp.end(), by_key);
+    tp.erase(std::unique(tp.begin(), tp.end(), same), tp.end());
+    pairs_.clear();
+    fric_.clear();
+    for (const auto& e : tt) {
+      pairs_.push_back(e.first);
+      fric_.push_back(e.second);
+    }
+    ppairs_.clear();
+    pfric_.clear();
+    for (const auto& e : tp) {
+      ppairs_.push_back(e.first);
+      pfric_.push_back(e.second);
+    }
+    list_pair_elems();
+    separation_.clear();
+    dirty_ = true;
+  }
+ private:
+  void check_owners(const std::int32_t* particle_owner, std::ptrdiff_t n_particles, const parallel::Communicator& c) const {
     std::int32_t pmax = -1;
     for (std::int32_t p : topo.particle) pmax = std::max(pmax, p);
     if (n_particles <= pmax) throw std::invalid_argument("contact: the partition has " + std::to_string(n_particles) + " particles, the topology " + std::to_string(pmax + 1));
     for (std::ptrdiff_t p = 0; p < n_particles; ++p)
       if (particle_owner[p] < 0 || particle_owner[p] >= c.size()) throw std::invalid_argument("contact: particle " + std::to_string(p) + " has no rank of the communicator");
-    comm_ = c;
-    distributed_ = true;
+  }
+  void assign_owners(const std::int32_t* particle_owner, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
     elem_owner_.resize(static_cast<std::size_t>(topo.n_elems));
     for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
       elem_owner_[static_cast<std::size_t>(e)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cell_of(static_cast<std::int32_t>(e)))]];
@@ -148,12 +222,11 @@ class Driver : public core::ForceTerm {
       cie_owner_[static_cast<std::size_t>(k)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cie_cells[static_cast<std::size_t>(2 * k)])]];
     cie_global_.assign(cie_global, cie_global + n_cie_local);
     for (std::size_t k = 0; k < cie_global_.size(); ++k)
-      if (cie_global_[k] < 0 || cie_global_[k] >= topo.n_cie || cie_owner_[static_cast<std::size_t>(cie_global_[k])] != c.rank() || (k > 0 && cie_global_[k] <= cie_global_[k - 1]))
+      if (cie_global_[k] < 0 || cie_global_[k] >= topo.n_cie || cie_owner_[static_cast<std::size_t>(cie_global_[k])] != comm_.rank() || (k > 0 && cie_global_[k] <= cie_global_[k - 1]))
         throw std::invalid_argument("contact: cie_global must list this rank's CIEs of the topology, increasing");
-    removed_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
-    softened_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
-    dirty_ = true;
   }
+
+ public:
   bool distributed() const { return distributed_; }
   int rank() const { return comm_.rank(); }
   std::size_t n_ghost_nodes() const { return halo_.n_ghost(); }

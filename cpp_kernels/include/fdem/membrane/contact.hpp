@@ -103,6 +103,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "fdem/contact/friction.hpp"
@@ -349,6 +350,53 @@ class ParticleContact : public core::ForceTerm {
         throw std::invalid_argument("membrane contact: particle surface triangle " + std::to_string(k / 3) + " uses membrane node " + std::to_string(tri[k]));
     pending_ = build_surface(tri, n_tri);
     has_pending_ = true;
+  }
+
+  /// Migration (docs/parallel.md, "Migration"): this rank's couples (keys, friction springs,
+  /// k_t) as bytes for migrate() on the ranks.
+  std::vector<std::uint8_t> couple_records() const {
+    core::Archive a;
+    a.put(keys_);
+    contact::save_states(a, fric_);
+    std::vector<double> kt(couples_.size());
+    for (std::size_t q = 0; q < kt.size(); ++q) kt[q] = couples_[q].kt;
+    a.put(kt);
+    return std::move(a.bytes);
+  }
+  /// After a migration: this rank's particles' surface is now tri [n_tri][3], installed at once
+  /// (the ranks' surfaces together are the same surface as before: no work is booked), and its
+  /// couples are those of every rank's couple_records (rank order) whose particle node is own
+  /// (own[node] != 0). The next compute searches and carries their springs over by key.
+  void migrate(const std::vector<std::vector<std::uint8_t>>& parts, const std::uint8_t* own, const std::int32_t* tri, std::ptrdiff_t n_tri) {
+    set_particle_surface(tri, n_tri);
+    install_surface();
+    --stats_.surface_changes;  // the same surface, split anew
+    std::vector<std::pair<Key, std::pair<contact::FrictionState, double>>> all;
+    for (const auto& bytes : parts) {
+      core::Archive a(bytes);
+      std::vector<Key> k;
+      std::vector<contact::FrictionState> f;
+      std::vector<double> kt;
+      a.get(k);
+      contact::load_states(a, f);
+      a.get(kt);
+      if (!a.done() || f.size() != k.size() || kt.size() != k.size()) throw std::invalid_argument("membrane contact: malformed couple records");
+      for (std::size_t q = 0; q < k.size(); ++q) {
+        const std::int32_t pn = k[q].v[0] == 1 ? k[q].v[2] : k[q].v[1];  // a particle node of the couple's key
+        if (own[static_cast<std::size_t>(pn)]) all.push_back({k[q], {f[q], kt[q]}});
+      }
+    }
+    std::stable_sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    all.erase(std::unique(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.first == b.first; }), all.end());
+    keys_.clear();
+    fric_.clear();
+    couples_.clear();
+    for (const auto& e : all) {
+      keys_.push_back(e.first);
+      fric_.push_back(e.second.first);
+      couples_.push_back(Couple{CoupleKind::NodeOnMembrane, -1, -1, 0.0, e.second.second, 0.0});  // only k_t is read before the search
+    }
+    dirty_ = true;
   }
 
   // --- The force-term protocol --------------------------------------------------------------

@@ -79,16 +79,7 @@ class ExplicitSolver {
     fixed.assign(3 * n, 0);
     v_fixed.assign(3 * n, 0.0);
     work_buffer.assign(n, 0.0);
-    // Fused sweeps need every node in at most one bulk cell; nodes in none are swept apart.
-    std::vector<std::int32_t> count(static_cast<std::size_t>(n), 0);
-    for (const auto& blk : blocks)
-      for (auto c : blk.cell_nodes) ++count[static_cast<std::size_t>(c)];
-    fused_ = true;
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-      fused_ = fused_ && count[static_cast<std::size_t>(i)] <= 1;
-      if (count[static_cast<std::size_t>(i)] == 0) free_nodes_.push_back(i);
-    }
-    free_dissipation_.assign(free_nodes_.size(), 0.0);
+    node_roles();
   }
 
   std::ptrdiff_t n_nodes() const { return static_cast<std::ptrdiff_t>(mass.size()); }
@@ -106,12 +97,40 @@ class ExplicitSolver {
     for (std::uint8_t o : owned_)
       if (o > 2) throw std::invalid_argument("solver: owned node flags are 0 (another rank's), 1 (own) or 2 (shared)");
     book_shared_ = book_shared;
-    std::vector<std::ptrdiff_t> keep;
-    for (std::ptrdiff_t n : free_nodes_)
-      if (owned_[static_cast<std::size_t>(n)]) keep.push_back(n);
-    free_nodes_.swap(keep);
-    free_dissipation_.assign(free_nodes_.size(), 0.0);
+    node_roles();
   }
+  /// A migration of particles between the MPI ranks (docs/parallel.md, "Migration"): this rank's
+  /// bulk becomes the blocks b (the cells of its particles now), it advances the nodes `owned`
+  /// (flags as set_owned_nodes), and every node's state is the whole model's, x_all, v_all and
+  /// xref_all (x_n, v_{n-1/2} and the reference of the load work, [node][3], gathered from the
+  /// ranks that advanced them). Only between steps, before this step's terms have computed: the
+  /// forces of x_n are then computed once, on the new ranks. The terms are redistributed by the
+  /// caller (replace_term for a term that is a new object).
+  /// before_load: a checkpoint's state replaces everything next (a restore onto the ranks it was
+  /// written on): the layout only, at any point.
+  void redistribute(std::vector<bulk::Elements> b, const std::uint8_t* owned, bool book_shared, const double* x_all,
+                    const double* v_all, const double* xref_all, bool before_load = false) {
+    if (terms_current && !before_load) throw std::logic_error("solver: a migration must come before this step's forces are computed");
+    if (b.empty()) throw std::invalid_argument("solver: no bulk block");
+    for (const auto& blk : b)
+      if (blk.n_nodes != n_nodes()) throw std::invalid_argument("solver: a bulk block of another node count");
+    blocks = std::move(b);
+    x.assign(x_all, x_all + n_dofs());
+    v_half.assign(v_all, v_all + n_dofs());
+    x_ref_load.assign(xref_all, xref_all + n_dofs());
+    forces_current = false;
+    set_owned_nodes(owned, book_shared);
+  }
+  /// Replaces term k by t (the same physics on this rank's share after a migration).
+  void replace_term(std::size_t k, std::shared_ptr<core::ForceTerm> t) {
+    if (k >= terms.size() || !t) throw std::invalid_argument("solver: no term " + std::to_string(k) + " to replace");
+    if (t->term_nodes() != n_nodes()) throw std::invalid_argument("solver: the replacement term has another node count");
+    terms[k] = std::move(t);
+    terms_current = false;
+    forces_current = false;
+  }
+  bool terms_computed() const { return terms_current; }  ///< this step's terms have computed (a sync)
+  std::vector<double>& load_reference() { return x_ref_load; }  ///< [node*3] x_ref of the load work
   /// Term k's energies count with this weight in energies() (0 on all ranks but one for a term
   /// every rank computes alike). Default 1.
   void set_term_weight(std::size_t k, double w) {
@@ -362,6 +381,21 @@ class ExplicitSolver {
 
  private:
   bool fused_ = false;
+  // Fused sweeps need every node in at most one bulk cell; nodes in none (a membrane) are swept
+  // apart, those of them this rank advances.
+  void node_roles() {
+    const std::ptrdiff_t n = n_nodes();
+    std::vector<std::int32_t> count(static_cast<std::size_t>(n), 0);
+    for (const auto& blk : blocks)
+      for (auto c : blk.cell_nodes) ++count[static_cast<std::size_t>(c)];
+    fused_ = true;
+    free_nodes_.clear();
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+      fused_ = fused_ && count[static_cast<std::size_t>(i)] <= 1;
+      if (count[static_cast<std::size_t>(i)] == 0 && owns(i)) free_nodes_.push_back(i);
+    }
+    free_dissipation_.assign(free_nodes_.size(), 0.0);
+  }
   std::vector<std::ptrdiff_t> free_nodes_;  // nodes of no bulk cell (swept after the blocks)
   std::vector<std::uint8_t> owned_;         // [node] 0 another rank's, 1 own, 2 shared (empty: all own)
   bool book_shared_ = true;                 // this rank books the shared nodes' energies
