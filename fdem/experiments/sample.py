@@ -202,15 +202,19 @@ class Packer:
         wall = CylinderWall(exterior_triangles(model, self.particles), X, self.radius, k_wall)
         self.run = Run(model, [contact, contact.platens, wall], time={"dt": 0.0, "safety": 0.8},
                        damping={"mass": p["damping"]}, gravity=(0.0, 0.0, -p["gravity"]), threads=cfg["run"]["threads"],
-                       name="sample", comm=comm)
+                       name="sample", comm=comm, migrate_every=cfg["run"]["migrate_every"])
         self.model, self.contact = model, contact
-        self.wall = next(t for t in self.run.terms if t.name == "wall")  # on MPI ranks: this rank's
         self.mass = float(np.sum(model.mass))
         self.cells_of = [np.flatnonzero(self.particles.particle_of_cell == i) for i in range(len(hulls))]
         self.outcome = "not compacted"
         self.jammed = False  # the rested packing still carries load: it is unloaded
         self.settled_below_target = False
         self.stage_end = {}
+
+    @property
+    def wall(self):
+        """The run's wall term (on MPI ranks this rank's, which a migration replaces)."""
+        return self.run.term("wall")
 
     # --- measurements --------------------------------------------------------------------------
     def top_z(self) -> float:

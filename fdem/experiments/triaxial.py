@@ -247,7 +247,7 @@ class TriaxialTest:
         self.columns = _Columns(self)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
-                          name="triaxial", comm=comm)
+                          name="triaxial", comm=comm, migrate_every=cfg["run"]["migrate_every"])
         self.model, self.particles, self.cohesive = model, particles, cohesive
         self.contact, self.platens, self.membrane, self.mcontact, self.pressure = contact, contact.platens, membrane, mcontact, pressure
         self.solver = self.engine.solver

@@ -102,6 +102,10 @@ class Partition:
         w = count if weights is None else np.asarray(weights, dtype=float)
         return cls(comm, coordinate_bisection(centroids, w, int(comm.Get_size())))
 
+    def node_flags(self) -> np.ndarray:
+        """(n_nodes,) uint8 for the solver: 1 this rank's node, 2 shared (every rank's), 0 another's."""
+        return np.where(self.owned_nodes, 1, np.where(self.shared_nodes, 2, 0)).astype(np.uint8)
+
     @property
     def distributed(self) -> bool:
         return self.size > 1

@@ -172,6 +172,7 @@ class CohesiveModel(Term):
     truncated: int = 0  # strengths truncated to the snap-back limit (fracture_energies)
     global_index: np.ndarray | None = None  # an MPI rank's CIEs: their numbers in the whole model (distribute)
     inputs: dict | None = None  # what the kernel was built from (distribute rebuilds it on a subset)
+    whole: "CohesiveModel | None" = None  # an MPI rank's CIEs: the whole model they were taken from (migrate)
 
     name = "cohesive"
 
@@ -209,8 +210,35 @@ class CohesiveModel(Term):
         keep = np.flatnonzero(partition.cell_owner[self.cells[:, 0]] == partition.rank)
         local = replace(self, elements=_elements(self.inputs, keep), cells=np.ascontiguousarray(self.cells[keep]), ft=self.ft[keep], c=self.c[keep],
                         local_facets=None if self.local_facets is None else self.local_facets[keep],
-                        global_index=keep.astype(np.int32), inputs=None)
+                        global_index=keep.astype(np.int32), inputs=None, whole=self)
         partition.cohesive = local
+        return local
+
+    def migrate(self, run, old, new) -> "CohesiveModel":
+        """The CIEs of this rank's particles after a migration, with their state (damage, slip,
+        removal, energies): each CIE's record comes from the rank that advanced it."""
+        if self.whole is None:
+            raise ConfigError("cohesive: only an MPI rank's share of a model can migrate")
+        local = self.whole.distribute(new)
+        moving = np.flatnonzero(new.cell_owner[self.cells[:, 0]] != new.rank)  # this rank's CIEs that leave it
+        sent = (self.global_index[moving], self.elements.pack_records(np.ascontiguousarray(moving, dtype=np.int32)))
+        came = dict(enumerate(new.comm.allgather(sent)))
+        came[new.rank] = (self.global_index, self.elements.pack_records(np.arange(self.n_cie, dtype=np.int32)))  # and those it keeps
+        size = local.elements.record_bytes
+        where = np.full(self.whole.n_cie, -1, dtype=np.int64)  # global CIE -> (rank, record) of its state
+        rank_of = np.full(self.whole.n_cie, -1, dtype=np.int64)
+        for r, (idx, _) in came.items():
+            where[idx], rank_of[idx] = np.arange(len(idx)), r
+        g = local.global_index
+        if np.any(rank_of[g] < 0):
+            raise RuntimeError(f"cohesive: rank {new.rank} received no state for {int(np.sum(rank_of[g] < 0))} of its CIEs")
+        buf = bytearray(size * len(g))
+        for r, (idx, rec) in came.items():
+            k = np.flatnonzero(rank_of[g] == r)
+            src = np.frombuffer(rec, dtype=np.uint8).reshape(-1, size) if size else np.zeros((0, 0), np.uint8)
+            rows = np.frombuffer(buf, dtype=np.uint8).reshape(-1, size)
+            rows[k] = src[where[g[k]]]
+        local.elements.unpack_records(bytes(buf), np.arange(local.n_cie, dtype=np.int32))
         return local
 
     def summary(self, run, rows: list[dict]) -> dict:
@@ -236,7 +264,8 @@ class CohesiveModel(Term):
 
     def describe(self) -> str:
         cut = f", {self.truncated} strengths truncated to the snap-back limit" if self.truncated else ""
-        return f"{self.n_cie} CIEs (alpha = {self.alpha:g}, l_e = {self.l_e:.3e} m, k_n = {self.kn:.3e} Pa/m{cut})"
+        n = self.whole.n_cie if self.whole is not None else self.n_cie  # an MPI rank's: the whole model's count
+        return f"{n} CIEs (alpha = {self.alpha:g}, l_e = {self.l_e:.3e} m, k_n = {self.kn:.3e} Pa/m{cut})"
 
     def copy(self) -> "CohesiveModel":
         """The same CIEs with an independent copy of the C++ state (a second run from here)."""

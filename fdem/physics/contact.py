@@ -135,6 +135,23 @@ class ContactModel(Term):
             self.driver.attach_cohesive(coh.elements)
         return self
 
+    def migrate(self, run, old, new) -> "ContactModel":
+        """After a migration: the driver told the new ranks of the particles and this rank's CIEs
+        (new.cohesive, migrated before), and its couples with their friction springs gathered from
+        every rank (contact::Driver::repartition, merge_couples); the next step searches."""
+        parts = new.comm.allgather(self.driver.couple_records())
+        coh = new.cohesive
+        cie_global = coh.global_index if coh is not None and coh.global_index is not None else np.zeros(0, dtype=np.int32)
+        self.driver.repartition(new.owner, np.ascontiguousarray(cie_global, dtype=np.int32))
+        self.driver.merge_couples(parts)
+        if coh is not None and coh.n_cie:
+            self.driver.attach_cohesive(coh.elements)
+        return self
+
+    def resplit(self, run) -> None:
+        """A search at the next step, as after a migration (its couples merged with themselves)."""
+        self.driver.merge_couples([self.driver.couple_records()])
+
     def summary(self, run, rows: list[dict]) -> dict:
         st = self.driver.stats()
         last = rows[-1]

@@ -392,7 +392,8 @@ class MembraneContact(Term):
     friction: float
     kernel: object = None
     own_nodes: np.ndarray | None = None  # MPI ranks: the nodes of this rank's particles (distribute)
-    surface: np.ndarray | None = None  # (n, 3) the particle surface given last (all ranks' particles)
+    surface: np.ndarray | None = None  # (n, 3) the particle surface given last (before the rank's share is taken)
+    exterior: np.ndarray | None = None  # (n, 3) the particles' exterior faces (the first surface)
 
     name = "membrane_contact"
 
@@ -404,8 +405,34 @@ class MembraneContact(Term):
         self.set_particle_surface(self.surface)
         return self
 
+    def migrate(self, run, old, new) -> "MembraneContact":
+        """After a migration: the surface of this rank's particles now (their exterior faces and
+        the faces freed by their removed CIEs, new.cohesive) installed at once, and its couples
+        with their friction springs gathered from every rank (membrane::ParticleContact::migrate)."""
+        self.own_nodes = new.owned_nodes
+        self._install(new.comm.allgather(self.kernel.couple_records()), run.model, new.cohesive, new.owned_nodes)
+        return self
+
+    def resplit(self, run) -> None:
+        """The surface installed anew and a search at the next step, as after a migration."""
+        self._install([self.kernel.couple_records()], run.model, run.cohesive, np.ones(run.model.layout.n_nodes, dtype=bool))
+
+    def _install(self, parts: list, model, cohesive, own_nodes: np.ndarray) -> None:
+        """The surface of the particles of own_nodes (exterior and fracture faces) at once, and
+        the couples of `parts` (every rank's couple_records) that are theirs."""
+        tri = self.exterior if cohesive is None else np.concatenate([self.exterior, fracture_triangles(model, cohesive)])
+        self.surface = np.ascontiguousarray(tri, dtype=np.int32).reshape(-1, 3)
+        mine = self.surface[own_nodes[self.surface].all(axis=1)]
+        try:
+            self.kernel.migrate(parts, np.ascontiguousarray(own_nodes, dtype=np.uint8), np.ascontiguousarray(mine, dtype=np.int32))
+        except ValueError as e:
+            raise ConfigError(f"membrane contact: {e}") from None
+
     def set_particle_surface(self, triangles: np.ndarray) -> None:
-        self.surface = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
+        given = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
+        if self.surface is not None and self.kernel.stats()["surface_changes"] > 0 and np.array_equal(given, self.surface):
+            return  # installed already (after a migration, say): no change
+        self.surface = given
         if self.own_nodes is not None:  # this rank's particles' faces only
             triangles = np.asarray(triangles).reshape(-1, 3)
             triangles = triangles[self.own_nodes[triangles].all(axis=1)]
@@ -455,5 +482,5 @@ def build_membrane_contact(membrane: Membrane, particle_triangles: np.ndarray, X
                                     np.ascontiguousarray(particle_triangles, dtype=np.int32))
     except ValueError as e:
         raise ConfigError(f"membrane contact: {e}") from None
-    return MembraneContact(kernel=kernel, penalty=K, skin=skin, buffer=buffer, friction=c["friction"],
-                           surface=np.ascontiguousarray(particle_triangles, dtype=np.int32))
+    tri = np.ascontiguousarray(particle_triangles, dtype=np.int32)
+    return MembraneContact(kernel=kernel, penalty=K, skin=skin, buffer=buffer, friction=c["friction"], surface=tri, exterior=tri)

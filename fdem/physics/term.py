@@ -58,6 +58,23 @@ class Term:
             return self
         raise ConfigError(f"the {self.name} term does not run on several MPI ranks yet (docs/parallel.md)")
 
+    def migrate(self, run, old, new) -> "Term":
+        """This term after particles moved between the MPI ranks (fdem.parallel.Partition old ->
+        new, docs/parallel.md "Migration"). Collective: every rank calls it, in the run's term
+        order, between steps. The default fits a term with no state of its own particles: the
+        shared ones, and those whose distribute() returns themselves."""
+        from fdem.errors import ConfigError
+
+        out = self.distribute(new)
+        if out is not self:
+            raise ConfigError(f"the {self.name} term cannot follow particles to other MPI ranks (docs/parallel.md)")
+        return out
+
+    def resplit(self, run) -> None:
+        """In a one-process run, at the steps where MPI ranks would migrate particles: what a
+        migration does to this term when no particle moves (a contact term searches anew), so that
+        1 and N ranks keep the same schedule. Default: nothing."""
+
     def energy(self) -> dict:
         """The kernel's share of Eq. (17): work, stored, fracture, friction [J]."""
         if self.kernel is None:

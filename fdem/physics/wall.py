@@ -36,6 +36,7 @@ class CylinderWall(Term):
     penalty: float
     center: tuple = (0.0, 0.0)
     name: str = "wall"
+    whole: np.ndarray | None = None  # an MPI rank's wall: the surface of all the particles (migrate)
 
     def __post_init__(self):
         if not (math.isfinite(self.radius) and self.radius > 0):
@@ -48,8 +49,13 @@ class CylinderWall(Term):
         """The wall against the surface of this rank's particles."""
         from dataclasses import replace
 
-        tri = np.asarray(self.triangles)
-        return replace(self, triangles=np.ascontiguousarray(tri[partition.owned_nodes[tri].all(axis=1)]))
+        tri = np.asarray(self.triangles if self.whole is None else self.whole)
+        return replace(self, triangles=np.ascontiguousarray(tri[partition.owned_nodes[tri].all(axis=1)]), whole=tri)
+
+    def migrate(self, run, old, new) -> "CylinderWall":
+        """The wall against this rank's particles after a migration (it keeps no state between
+        steps: its forces are computed anew at the next one)."""
+        return self.distribute(new)
 
     def columns(self, run, e: dict) -> dict:
         x = run.positions()

@@ -58,6 +58,9 @@ class Checkpoint:
                               f"resume on {len(archives)}")
         if archives[rank] is None:
             raise ValueError(f"checkpoint {self.path}: rank {rank}'s archive was not read (read(path, rank={rank}))")
+        owner = self.state.get("partition")
+        if part is not None and owner is not None and list(part.owner) != list(owner):
+            run.migrate(np.asarray(owner, dtype=np.int32), before_load=True)  # the particles' ranks when it was written
         try:
             run.solver.load(archives[rank])
         except ValueError as e:

@@ -64,6 +64,10 @@ OUTPUT = Section({
 RUN = Section({
     "seed": Param(0, "-", "random seed (strength sampling, sample generation)", at_least(0)),
     "threads": Param(0, "-", "OpenMP threads; 0 = all cores", at_least(0)),
+    "migrate_every": Param(20000, "steps", "every this many steps the particles of a run on MPI ranks are split anew by "
+                           "their current centroids and those whose rank changes migrate with their state; the contact "
+                           "searches then, in one process too, so that 1 and N ranks give the same results "
+                           "(docs/parallel.md, \"Migration\"); 0 = never", at_least(0)),
 }, doc="Run control.")
 
 LOADING = Section({
@@ -107,11 +111,13 @@ class Run:
     gravity   [m/s^2]; node_sets an fdem.run.node_sets.NodeSets (or None)
     comm      an mpi4py communicator of several ranks: the particles split over them
               (fdem.parallel.partition, docs/parallel.md); None or one rank: one process
+    migrate_every  on MPI ranks: every this many steps the particles are split anew by their
+              current centroids and those that change rank migrate (Run.migrate); 0 = never
     """
 
     def __init__(self, model: bulk_mod.BulkModel, terms: list, *, time: dict, damping: dict,
                  gravity=(0.0, 0.0, 0.0), threads: int = 0, node_sets: NodeSets | None = None, name: str = "run",
-                 comm=None):
+                 comm=None, migrate_every: int = 0):
         self.name = name
         self.threads = set_threads(threads)
         self.model = model
@@ -124,23 +130,20 @@ class Run:
         # MPI ranks (fdem.parallel): the time step above is the whole model's, the same on every
         # rank; the solver then keeps this rank's cells, and every term its own share
         self.partition = None
+        self.migrate_every = int(migrate_every)
+        self.comm = comm  # an MPI-capable run (also of one rank): its search schedule is that of any rank count
+        self.migrations = 0  # Run.migrate calls (a checkpoint's restore included)
         if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
             from fdem.parallel.partition import Partition
 
-            self.partition = Partition.of(model.particles, comm)
+            self.partition = Partition(comm, self._bisection(model.layout.X, None, int(comm.Get_size())))
         if self.partition is not None:
             part = self.partition
-            part.cell_owner = part.owner[np.asarray(self.particles.particle_of_cell)]
-            cells = part.cell_owner == part.rank
-            part.owned_nodes, part.shared_nodes = bulk_mod.node_ownership(model, cells)
-            coh = next((t for t in self.terms if t.name == "cohesive"), None)
-            part.cie_cells = coh.cells if coh is not None else np.zeros((0, 2), np.int32)
-            part.n_cie = len(part.cie_cells)
+            self._place(part)
             self.terms = [model] + [t.distribute(part) for t in self.terms[1:]]
             self.node_sets = next((t for t in self.terms if isinstance(t, NodeSets)), None)
-            self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:], cells=cells)
-            flags = np.where(part.owned_nodes, 1, np.where(part.shared_nodes, 2, 0)).astype(np.uint8)
-            self.solver.set_owned_nodes(flags, part.rank == 0)  # the shared nodes' energies: booked by rank 0
+            self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:], cells=part.cell_owner == part.rank)
+            self.solver.set_owned_nodes(part.node_flags(), part.rank == 0)  # the shared nodes' energies: booked by rank 0
             installed = [t for t in self.terms[1:] if t.kernel is not None]
             for k, t in enumerate(installed):
                 if t.shared and part.rank != 0:
@@ -195,7 +198,94 @@ class Run:
         sets = NodeSets(model.layout.X, cfg.get("boundary", {}))
         return cls(model, [cohesive, contact, platens], time=cfg["time"], damping=damping,
                    gravity=cfg.get("loading", {}).get("gravity", (0.0, 0.0, 0.0)), threads=cfg["run"]["threads"],
-                   node_sets=sets, name=name, comm=comm)
+                   node_sets=sets, name=name, comm=comm, migrate_every=cfg["run"]["migrate_every"])
+
+    # --- MPI ranks: the partition and migration ---------------------------------------------------
+    def _place(self, part) -> None:
+        """The cells, nodes and CIEs of the ranks of a partition (part.owner given)."""
+        part.cell_owner = part.owner[np.asarray(self.particles.particle_of_cell)]
+        part.owned_nodes, part.shared_nodes = bulk_mod.node_ownership(self.model, part.cell_owner == part.rank)
+        coh = self.term("cohesive")
+        whole = coh.whole if coh is not None and coh.whole is not None else coh
+        part.cie_cells = whole.cells if whole is not None else np.zeros((0, 2), np.int32)
+        part.n_cie = len(part.cie_cells)
+
+    def centroids(self, x: np.ndarray | None = None, cells: np.ndarray | None = None) -> np.ndarray:
+        """(n_particles, 3) the centroid of every particle: the mean over its tets of their
+        vertices' mean, at positions x (default: the current ones) [m]. cells: a mask of the
+        cells to count here; on MPI ranks (x None) each rank's own, summed over the ranks in
+        rank order (the same on every rank)."""
+        pc = np.asarray(self.particles.particle_of_cell)
+        n = int(self.particles.n_particles)
+        distributed = x is None and self.partition is not None
+        if x is None:
+            x = np.asarray(self.solver.x)
+            if self.partition is not None:
+                cells = self.partition.cell_owner == self.partition.rank
+        keep = np.ones(len(pc), dtype=bool) if cells is None else np.asarray(cells, dtype=bool)
+        centre = x[self.model.layout.cell_nodes[keep, :4]].mean(axis=1)
+        count = np.bincount(pc[keep], minlength=n).astype(float)
+        sums = np.stack([np.bincount(pc[keep], weights=centre[:, d], minlength=n) for d in range(3)], axis=1)
+        if distributed:
+            count, sums = self.sum(count), self.sum(sums)
+        return sums / np.maximum(count, 1.0)[:, None]
+
+    def _bisection(self, x: np.ndarray | None, cells, n_parts: int) -> np.ndarray:
+        """The rank of every particle: coordinate bisection of the centroids at x, weighted by
+        the particles' tets (fdem.parallel.partition)."""
+        from fdem.parallel.partition import coordinate_bisection
+
+        pc = np.asarray(self.particles.particle_of_cell)
+        weights = np.bincount(pc, minlength=int(self.particles.n_particles)).astype(float)
+        return coordinate_bisection(self.centroids(x, cells), weights, n_parts)
+
+    def rebalance(self) -> int:
+        """On MPI ranks: the coordinate bisection of the particles' current centroids (weighted by
+        their tets, as at the start); the particles whose rank it changes migrate (Run.migrate).
+        A migration makes the contact terms search anew, which changes the results in the last
+        bits and then more (the search schedule matters a little: docs/parallel.md,
+        "Migration"); so a one-process run searches here too (Term.resplit), and 1 and N ranks
+        stay bitwise equal. Returns how many particles moved. Collective."""
+        if self.partition is None:  # the searches a migration makes, as on MPI ranks
+            for t in self.terms[1:]:
+                t.resplit(self)
+            return 0
+        owner = self._bisection(None, None, self.partition.size)
+        moved = int(np.sum(owner != self.partition.owner))
+        self.migrate(owner)  # also when none moves: the same searches as on any rank count
+        return moved
+
+    def migrate(self, owner: np.ndarray, before_load: bool = False) -> None:
+        """The particles go to the ranks `owner` (n_particles,) with their state: the nodes'
+        positions, velocities and load reference, the CIEs' damage and energies, the contact
+        couples' friction springs (docs/parallel.md, "Migration"). Collective, between steps;
+        the results continue as if nothing had moved (a search follows on every rank).
+        before_load: the state is about to be replaced (a checkpoint's restore): only the layout
+        of the ranks is made."""
+        from fdem.parallel.partition import Partition
+
+        old = self.partition
+        if old is None:
+            raise ConfigError("migrate: this run is not split over MPI ranks")
+        if not before_load and self.solver.terms_current:
+            raise RuntimeError("migrate: this step's forces are computed already; migrate before them (a run's first action)")
+        full = [old.gather_rows(old.owned_nodes, np.asarray(a)) for a in (self.solver.x, self.solver.v_half, self.solver.x_ref_load)]
+        new = Partition(old.comm, owner)
+        self._place(new)
+        installed = [t for t in self.terms[1:] if t.kernel is not None]
+        self.terms = [self.model] + [t.migrate(self, old, new) for t in self.terms[1:]]
+        self.node_sets = next((t for t in self.terms if isinstance(t, NodeSets)), None)
+        blocks = [bulk_mod.block_of_cells(self.model, new.cell_owner == new.rank)]
+        self.solver.redistribute(blocks, new.node_flags(), new.rank == 0, *[np.ascontiguousarray(a, dtype=float) for a in full],
+                                 before_load=before_load)
+        now = [t for t in self.terms[1:] if t.kernel is not None]
+        if len(now) != len(installed):
+            raise RuntimeError("migrate: a term lost or gained its kernel")
+        for k, (a, b) in enumerate(zip(installed, now)):
+            if a.kernel is not b.kernel:
+                self.solver.replace_term(k, b.kernel)
+        self.partition = new
+        self.migrations += 1
 
     def term(self, name: str):
         """The term of that name, or None."""
@@ -335,6 +425,18 @@ class Run:
             pvd.write_text(series.pvd_text())
         return Every(every, write, "fields")
 
+    def migration_actions(self) -> list:
+        """In a run that can be split over MPI ranks (comm given, one rank too): Run.rebalance
+        every migrate_every steps (a round whose forces are already computed, after a stage's
+        set-up, leaves it to the next)."""
+        if self.comm is None or self.migrate_every <= 0:  # not an MPI-capable run, or never
+            return []
+
+        def rebalance(run):
+            if run.step > 0 and not run.solver.terms_current:
+                run.rebalance()
+        return [Every(self.migrate_every, rebalance, "migrate", at_end=False)]
+
     def release_actions(self, before: float = math.inf) -> list:
         """The release of the node sets at their `until` times (those before time `before`)."""
         if self.node_sets is None:
@@ -470,7 +572,8 @@ class Run:
             history.write(row)
         self.rows = history.rows
         t_end = sum(s.duration if s.duration is not None else (s.length(self.dt) or math.inf) * self.dt for s in stages)
-        actions = self.release_actions(before=t_end) + [self.history_action(history_every, history, observers)]
+        # the migration first in its round: before any action computes this step's forces
+        actions = self.migration_actions() + self.release_actions(before=t_end) + [self.history_action(history_every, history, observers)]
         series = None
         if field_every:
             pvd = folder.partial("fields.pvd")
@@ -486,6 +589,7 @@ class Run:
 
         def state(pos: dict) -> dict:
             return {"position": pos, "columns": columns, "rows": ckpt.jsonable_rows(history.rows),
+                    "partition": None if self.partition is None else self.partition.owner.tolist(),
                     "wall_s": wall_before + wallclock.perf_counter() - t0,
                     "frames": [list(f) for f in series.frames] if series else [],
                     "experiment": checkpoints.get_state()}
@@ -547,6 +651,7 @@ class Run:
             "wall_s": wall,
             "threads": self.threads,
             "ranks": 1 if self.partition is None else self.partition.size,
+            "migrations": self.migrations,
             "W_J": last["W_J"], "Es_J": last["Es_J"], "Ek_J": last["Ek_J"], "Edamp_J": last["Edamp_J"],
             "energy_residual": last["energy_residual"],
             "energy_residual_max": residual_max(history.rows),

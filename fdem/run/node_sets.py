@@ -102,9 +102,19 @@ class NodeSets(Term):
 
         out = copy.copy(self)
         mine = partition.owned_nodes | partition.shared_nodes
-        out.sets = [NodeSet(s.name, s.nodes[mine[s.nodes]], s.components, s.velocity, s.until) for s in self.sets]
+        out.whole = getattr(self, "whole", self.sets)  # the sets of all the ranks (migrate)
+        out.sets = [NodeSet(s.name, s.nodes[mine[s.nodes]], s.components, s.velocity, s.until) for s in out.whole]
         out.active = []
         return out
+
+    def migrate(self, run, old, new) -> "NodeSets":
+        """Node sets on the membrane (every rank's) follow no particle; sets on particle nodes
+        would have to move their prescribed dofs and reactions between the ranks: refused."""
+        shared = new.shared_nodes
+        if any(len(s.nodes) and not shared[s.nodes].all() for s in getattr(self, "whole", self.sets)):
+            raise ConfigError("boundary node sets on particles cannot follow them to other MPI ranks: "
+                              "set run.migrate_every = 0 for this run (docs/parallel.md, \"Migration\")")
+        return self
 
     def release_times(self) -> list[float]:
         return sorted({s.until for s in self.sets if math.isfinite(s.until)})

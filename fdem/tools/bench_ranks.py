@@ -5,8 +5,9 @@ docs/parallel.md. A benchmark, not a test: it measures, it asserts nothing.
 The test is set up as `fdem triaxial` sets it up (its config, --set items), then advanced
 --steps steps from the installation (the pressure ramping up on the membrane, the contacts of the
 packing all present); each rank reports its wall time in the advance, the split of it (bulk and
-node update, each term), its cells, CIEs, contact couples and ghost nodes. Rank 0 prints one
-JSON object.
+node update, each term), its cells, CIEs, contact couples and ghost nodes, then the time of a
+migration of every particle to the next rank (docs/parallel.md, "Migration") and of the step
+after it. Rank 0 prints one JSON object.
 """
 
 from __future__ import annotations
@@ -42,6 +43,18 @@ def measure(cfg: dict, steps: int, comm) -> dict | None:
             "cies": int(run.cohesive.n_cie) if run.cohesive is not None else 0,
             "contact_pairs": int(st["pairs"] + st["platen_pairs"]), "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
             "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles)}
+    # a migration of every particle to the next rank (the worst case; one process: the searches
+    # it makes) and the step after it, which searches
+    comm.Barrier()
+    t2 = wallclock.perf_counter()
+    if part is not None:
+        run.migrate(((part.owner + 1) % part.size).astype(np.int32))
+    else:
+        run.rebalance()
+    mine["migration_s"] = wallclock.perf_counter() - t2
+    t3 = wallclock.perf_counter()
+    solver.advance(1)
+    mine["step_after_migration_s"] = wallclock.perf_counter() - t3
     ranks = comm.gather(mine, root=0)
     if comm.Get_rank() != 0:
         return None

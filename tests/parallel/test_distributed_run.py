@@ -102,6 +102,38 @@ def test_a_single_particle_cannot_be_split_over_two_ranks(tmp_path):
     assert not (tmp_path / "out" / "summary.json").exists()
 
 
+def test_particles_that_migrate_to_the_other_rank_continue_as_in_one_process_bitwise(tmp_path):
+    """The press of the tiny sample; every 500 steps every particle moves to the other rank with
+    its state (Run.migrate: node positions and velocities, CIE damage and energies, friction
+    springs of its contact couples). A migration makes the contact search anew; the one process
+    searches at the same steps (Term.resplit), and the two runs stay the same to the bit."""
+    one, two = run_tiny(tmp_path, 1, "migrate", 1500), run_tiny(tmp_path, 2, "migrate", 1500)
+    assert int(two["migrations"][0]) == 3 and int(one["migrations"][0]) == 0
+    owners = two["owners"]
+    assert np.all(owners[1:] != owners[:-1])  # every particle changed rank at every migration
+    keys = list(one["keys"])
+    col = {k: i for i, k in enumerate(keys)}
+    h1, h2 = one["history"], two["history"]
+    assert h1[-1, col["broken_cie"]] >= 3 and h1[-1, col["contact_touching"]] > 100 and h1[-1, col["Ef_contact_J"]] > 0
+    np.testing.assert_array_equal(two["x"], one["x"])
+    for k in ("broken_cie", "contact_touching", "contact_pairs", "platen_top_normal_force_N"):
+        np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
+    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
+    scale[col["energy_residual"]] = 1.0
+    worst = (np.abs(h2 - h1) / scale).max(axis=0)
+    assert worst.max() < 1e-10, {k: w for k, w in zip(keys, worst) if w >= 1e-10}  # the energies' sums: their order
+
+
+def test_a_checkpoint_after_a_migration_restores_the_split_it_was_written_on(tmp_path):
+    """Written after every particle moved to the other rank; the restoring run is built with
+    the first split and takes the checkpoint's (its archives are of that split)."""
+    d = run_tiny(tmp_path, 2, "restart-migrated", 400)
+    assert np.all(d["owner_a"] == d["owner_b"])
+    assert d["broken"][0] == d["broken"][1]
+    np.testing.assert_array_equal(d["xb"], d["xa"])
+    np.testing.assert_array_equal(d["eb"], d["ea"])
+
+
 def test_a_checkpoint_of_two_ranks_restarts_on_two_ranks_bitwise(tmp_path):
     """Each rank writes its own archive into the one file (h5py's MPI build, a Debian package of
     debian-packages.txt) and reads back only its own."""
@@ -125,10 +157,12 @@ def history(folder: Path) -> tuple[list, np.ndarray]:
 def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_process_bitwise(tmp_path):
     """The membrane, the pressure on it and the servo platens are every rank's; the particles and
     their contact with the membrane are split. Consolidation, then shearing to 0.2 %, with weak
-    grains: CIEs break and their faces join the surface the membrane touches."""
-    weak = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5"]
+    grains: CIEs break and their faces join the surface the membrane touches. Every 1,500 steps
+    every particle migrates to the other rank (Run.migrate: its nodes, CIE damage, contact and
+    membrane-contact springs); the one process searches at those steps too (Term.resplit)."""
+    weak = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=1500"]
     for n in (1, 2):
-        p = mpirun(n, TRIAXIAL, tmp_path / f"tx{n}", *weak, cwd=tmp_path)
+        p = mpirun(n, TRIAXIAL, tmp_path / f"tx{n}", "--next-rank", *weak, cwd=tmp_path)
         assert p.returncode == 0, p.stdout + p.stderr
     k1, h1 = history(tmp_path / "tx1")
     k2, h2 = history(tmp_path / "tx2")
@@ -155,6 +189,7 @@ def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_
     s1 = json.loads((tmp_path / "tx1" / "summary.json").read_text())
     s2 = json.loads((tmp_path / "tx2" / "summary.json").read_text())
     assert s2["ranks"] == 2 and s1["ranks"] == 1
+    assert s2["migrations"] >= 2 and s1["migrations"] == 0
     assert s2["q_peak_Pa"] == pytest.approx(s1["q_peak_Pa"], rel=1e-10)
     assert s2["fragment_volumes_m3"] == pytest.approx(s1["fragment_volumes_m3"], rel=1e-12)
     assert (tmp_path / "tx2" / "stress_strain.png").is_file() and (tmp_path / "tx2" / "membrane.pvd").is_file()

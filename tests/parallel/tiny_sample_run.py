@@ -10,6 +10,10 @@ collide  no platens, no gravity: every node starts towards the sample's centre o
 restart  press for `steps`, checkpoint (one file, every rank's state), press `steps` more; a
          second run built the same way restores the checkpoint and presses `steps`: OUT.npz
          then holds both end states
+migrate  press, and every `steps`/3 steps every particle moves to the next rank (Run.migrate,
+         as the run's migration action does), with its nodes, CIE damage and contact springs
+restart-migrated  as restart, the particles moved to the next rank before the checkpoint: the
+         restored run (built with the first split) takes the split the checkpoint was written on
 
 Rank 0 writes OUT.npz: the history, the final node positions (the whole model, gathered), the
 total momentum at every history row, the ghost nodes of rank 0. Used by
@@ -46,15 +50,22 @@ def build(mode: str, comm) -> Run:
     return Run.from_config(cfg, particles=particles, name="tiny", comm=comm)
 
 
-def restart(out: str, steps: int, comm) -> None:
+def next_rank(run: Run) -> np.ndarray:
+    return ((run.partition.owner + 1) % run.partition.size).astype(np.int32)
+
+
+def restart(out: str, steps: int, comm, migrated: bool = False) -> None:
     from fdem.run import checkpoint as ckpt
 
     a = build("press", comm)
     a.solver.advance(steps)
+    if migrated:
+        a.migrate(next_rank(a))
+        a.solver.advance(steps)
     path = Path(out).with_suffix(".h5")
     # as in a run: the other ranks hand over their scratch folder's path; the file is rank 0's
     given = path if comm.Get_rank() == 0 else path.with_name(f"scratch-rank{comm.Get_rank()}.h5")
-    ckpt.write(given, a.solver.save(), {"note": "test"}, "config", comm=comm)
+    ckpt.write(given, a.solver.save(), {"note": "test", "partition": a.partition.owner.tolist()}, "config", comm=comm)
     assert not given.exists() or comm.Get_rank() == 0
     a.solver.advance(steps)
     xa, ea = a.positions(), a.energies()
@@ -71,17 +82,22 @@ def restart(out: str, steps: int, comm) -> None:
         with h5py.File(path, "r") as f:
             io = str(f.attrs["io"])
         np.savez(out, xa=xa, xb=xb, ea=np.array([ea[k] for k in keys]), eb=np.array([eb[k] for k in keys]), broken=broken,
-                 io=io, h5py_mpi=h5py.get_config().mpi, read=np.array([a is not None for a in ck.ranks]))
+                 io=io, h5py_mpi=h5py.get_config().mpi, read=np.array([a is not None for a in ck.ranks]),
+                 owner_a=a.partition.owner, owner_b=b.partition.owner)
 
 
 def main(out: str, mode: str, steps: int) -> None:
     comm = MPI.COMM_WORLD
-    if mode == "restart":
-        return restart(out, steps, comm)
-    run = build(mode, comm)
+    if mode in ("restart", "restart-migrated"):
+        return restart(out, steps, comm, migrated=mode == "restart-migrated")
+    run = build("press" if mode == "migrate" else mode, comm)
+    owners = []
+    if mode == "migrate":  # the run's migration action (one process: its searches), every particle moving
+        run.migrate_every = max(steps // 3, 1)
+        if run.partition is not None:
+            run.rebalance = lambda: (owners.append(run.partition.owner.copy()), run.migrate(next_rank(run)))
     particles = run.particles
     m = run.model.mass
-    mine = run.partition.owned_nodes if run.partition is not None else np.ones(len(m), dtype=bool)
     if mode == "collide":
         X = run.model.layout.X
         c = (m[:, None] * X).sum(axis=0) / m.sum()
@@ -90,6 +106,7 @@ def main(out: str, mode: str, steps: int) -> None:
     momentum = []
 
     def observe(r, row):
+        mine = r.partition.owned_nodes if r.partition is not None else np.ones(len(m), dtype=bool)
         v = r.solver.v
         p = r.sum(np.concatenate([(m[mine, None] * v[mine]).sum(axis=0), [(m[mine] * np.linalg.norm(v[mine], axis=1)).sum()]]))
         momentum.append(p)
@@ -102,6 +119,8 @@ def main(out: str, mode: str, steps: int) -> None:
         keys = sorted(rows[0])
         np.savez(out, keys=np.array(keys), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
+                 owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
+                 migrations=np.array([run.migrations]),
                  owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
 
 

@@ -288,3 +288,31 @@ def test_high_scatter_strengths_run_truncated_or_with_scaled_fracture_energies(s
     with pytest.raises(ConfigError, match="snap-back"):  # the mean itself beyond the limit stays a config error
         cohesive.build_cohesive(X[:6], nodes[:1], np.zeros((1, 2), dtype=np.int32), MAT,
                                 {**params, "ft_cov": 0.0, "GIc": 0.5 * params["ft_mean"] ** 2 / kn}, 3, 0.01)
+
+
+def test_cie_state_records_carry_damage_removal_and_energies_to_other_cies():
+    """MPI migration (docs/parallel.md): a CIE's state leaves one Elements object as a fixed-size
+    record and continues in another; bad records are refused."""
+    X, nodes = _separate_cies(4)
+    params = {**COH, "ft_mean": 1e6, "ft_cov": 0.0, "GIc": 10.0, "GIIc": 50.0}
+    a = cohesive.build_cohesive(X, nodes, np.zeros((4, 2), dtype=np.int32), MAT, params, 3, 0.01).elements
+    b = cohesive.build_cohesive(X, nodes, np.zeros((4, 2), dtype=np.int32), MAT, params, 3, 0.01).elements
+    x = X.copy()
+    for k, s in enumerate((1e-5, 1e-3)):  # open CIE 1 into softening (delta_f = 2 G_IC / f_t = 2e-5 m), CIE 3 until removed
+        for t in range(1, 40):
+            x[nodes[2 * k + 1, 1], 2] = X[nodes[2 * k + 1, 1], 2] + s * t / 39
+            a.update(x.ravel(), 0.0)
+    dmg = np.asarray(a.damage)
+    assert 0 < dmg[1].max() < 1 and a.broken[3] == 1 and a.broken[[0, 1, 2]].sum() == 0
+    rec = a.pack_records(np.array([3, 1], dtype=np.int32))
+    assert len(rec) == 2 * a.record_bytes
+    b.unpack_records(rec, np.array([0, 2], dtype=np.int32))
+    np.testing.assert_array_equal(np.asarray(b.damage)[[0, 2]], dmg[[3, 1]])
+    assert b.broken.tolist() == [1, 0, 0, 0] and b.free_face[0].tolist() == a.free_face[3].tolist() == [1, 1]
+    for f in ("fracture_energy", "psi", "break_time", "friction_energy"):
+        np.testing.assert_array_equal(np.asarray(getattr(b, f))[[0, 2]], np.asarray(getattr(a, f))[[3, 1]], err_msg=f)
+    assert a.fracture_dissipation() > 0 and b.fracture_dissipation() == pytest.approx(a.fracture_dissipation(), rel=1e-15)
+    with pytest.raises(ValueError, match="bytes of records"):
+        b.unpack_records(rec[:-1], np.array([0, 2], dtype=np.int32))
+    with pytest.raises(ValueError, match="no CIE 7"):
+        b.unpack_records(rec, np.array([0, 7], dtype=np.int32))
