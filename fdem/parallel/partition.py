@@ -9,8 +9,8 @@ forces several ranks add to a shared object (a membrane node, a platen) are summ
 C++, so that the positions are bitwise those of one process; the ranks' shares of the energies
 and counts are summed here in rank order (reproducible for a given rank count).
 
-    run = Run(model, terms, ..., comm=comm)   # comm: an mpi4py communicator; the Run makes
-                                              # Partition.of(particles, comm), each term distributes itself
+    run = Run(model, terms, ..., comm=comm)   # comm: an mpi4py communicator; the Run splits the
+                                              # particles (Run._bisection), each term distributes itself
 """
 
 from __future__ import annotations
@@ -23,11 +23,15 @@ from fdem import _kernels
 from fdem.errors import ConfigError
 
 
-def coordinate_bisection(points: np.ndarray, weights: np.ndarray, n_parts: int) -> np.ndarray:
+def coordinate_bisection(points: np.ndarray, weights: np.ndarray, n_parts: int, axes: dict | None = None) -> np.ndarray:
     """Recursive coordinate bisection: the part (0 .. n_parts-1) of every point. Each step
     splits a set along the longest side of its points' box, at the point where the weight to the
     left reaches the share of the parts that go left (n_left / n of them), ties broken by the
-    point's index: the same parts for the same input on any machine."""
+    point's index: the same parts for the same input on any machine.
+
+    axes: a dict {(first part, parts): axis} of the cuts. Empty, it is filled with the axes
+    chosen; given filled, every cut keeps its axis and only moves (a repartition of moved points
+    then hands over the points near the cuts, not most of them when a box's longest side changes)."""
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     weights = np.asarray(weights, dtype=float).reshape(-1)
     if n_parts < 1:
@@ -47,6 +51,8 @@ def coordinate_bisection(points: np.ndarray, weights: np.ndarray, n_parts: int) 
         n_left = n // 2
         p = points[idx]
         axis = int(np.argmax(np.ptp(p, axis=0)))
+        if axes is not None:
+            axis = axes.setdefault((first, n), axis)
         order = idx[np.lexsort((idx, p[:, axis]))]  # by coordinate, then index
         w = np.cumsum(weights[order])
         target = w[-1] * n_left / n
@@ -77,30 +83,13 @@ class Partition:
         if len(self.owner) and (self.owner.min() < 0 or self.owner.max() >= self.size):
             raise ConfigError(f"partition: particle ranks must lie in 0..{self.size - 1}")
         self.kernel = _kernels.parallel.Communicator(comm.py2f())
+        self.axes: dict = {}  # the cuts' axes of the bisection that made `owner` (kept by a migration)
         self.cohesive = None
         self.cell_owner: np.ndarray | None = None  # (n_cells,) rank of every cell, set by the Run
         self.owned_nodes: np.ndarray | None = None  # (n_nodes,) bool: the nodes of this rank's cells
         self.shared_nodes: np.ndarray | None = None  # (n_nodes,) bool: nodes of no cell (a membrane), every rank's
         self.cie_cells: np.ndarray | None = None  # (n_cie, 2) the whole model's CIEs (their cells)
         self.n_cie = 0
-
-    @classmethod
-    def of(cls, particles, comm, weights=None) -> "Partition":
-        """The particles of a ParticleMesh over the ranks of comm by coordinate bisection of
-        their centroids; weights (n_particles,) = the work of each (default: its tet count)."""
-        pc = np.asarray(particles.particle_of_cell)
-        n = int(particles.n_particles)
-        X = np.asarray(particles.mesh.geometry.x)[:, :3]
-        from fdem.fem import dolfinx_backend
-
-        verts = dolfinx_backend.cell_vertices(particles.mesh)
-        centre = X[verts].mean(axis=1)
-        count = np.bincount(pc, minlength=n).astype(float)
-        centroids = np.zeros((n, 3))
-        for d in range(3):
-            centroids[:, d] = np.bincount(pc, weights=centre[:, d], minlength=n) / np.maximum(count, 1)
-        w = count if weights is None else np.asarray(weights, dtype=float)
-        return cls(comm, coordinate_bisection(centroids, w, int(comm.Get_size())))
 
     def node_flags(self) -> np.ndarray:
         """(n_nodes,) uint8 for the solver: 1 this rank's node, 2 shared (every rank's), 0 another's."""

@@ -131,12 +131,18 @@ class Run:
         # rank; the solver then keeps this rank's cells, and every term its own share
         self.partition = None
         self.migrate_every = int(migrate_every)
+        in_cell = np.zeros(model.layout.n_nodes, dtype=bool)
+        in_cell[model.layout.cell_nodes.ravel()] = True
+        if node_sets is not None and node_sets.on_particles(in_cell):
+            self.migrate_every = 0  # prescribed particle nodes keep their rank: no migration (and the same searches on any rank count)
         self.comm = comm  # an MPI-capable run (also of one rank): its search schedule is that of any rank count
         self.migrations = 0  # Run.migrate calls (a checkpoint's restore included)
         if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
             from fdem.parallel.partition import Partition
 
-            self.partition = Partition(comm, self._bisection(model.layout.X, None, int(comm.Get_size())))
+            axes: dict = {}
+            self.partition = Partition(comm, self._bisection(model.layout.X, None, int(comm.Get_size()), axes))
+            self.partition.axes = axes
         if self.partition is not None:
             part = self.partition
             self._place(part)
@@ -230,18 +236,19 @@ class Run:
             count, sums = self.sum(count), self.sum(sums)
         return sums / np.maximum(count, 1.0)[:, None]
 
-    def _bisection(self, x: np.ndarray | None, cells, n_parts: int) -> np.ndarray:
+    def _bisection(self, x: np.ndarray | None, cells, n_parts: int, axes: dict | None = None) -> np.ndarray:
         """The rank of every particle: coordinate bisection of the centroids at x, weighted by
-        the particles' tets (fdem.parallel.partition)."""
+        the particles' tets, its cuts along `axes` (filled if empty; fdem.parallel.partition)."""
         from fdem.parallel.partition import coordinate_bisection
 
         pc = np.asarray(self.particles.particle_of_cell)
         weights = np.bincount(pc, minlength=int(self.particles.n_particles)).astype(float)
-        return coordinate_bisection(self.centroids(x, cells), weights, n_parts)
+        return coordinate_bisection(self.centroids(x, cells), weights, n_parts, axes)
 
     def rebalance(self) -> int:
         """On MPI ranks: the coordinate bisection of the particles' current centroids (weighted by
-        their tets, as at the start); the particles whose rank it changes migrate (Run.migrate).
+        their tets, its cuts along the axes of the first split); the particles whose rank it
+        changes migrate (Run.migrate).
         A migration makes the contact terms search anew, which changes the results in the last
         bits and then more (the search schedule matters a little: docs/parallel.md,
         "Migration"); so a one-process run searches here too (Term.resplit), and 1 and N ranks
@@ -250,7 +257,7 @@ class Run:
             for t in self.terms[1:]:
                 t.resplit(self)
             return 0
-        owner = self._bisection(None, None, self.partition.size)
+        owner = self._bisection(None, None, self.partition.size, dict(self.partition.axes))  # the first split's cut axes
         moved = int(np.sum(owner != self.partition.owner))
         self.migrate(owner)  # also when none moves: the same searches as on any rank count
         return moved
@@ -271,6 +278,7 @@ class Run:
             raise RuntimeError("migrate: this step's forces are computed already; migrate before them (a run's first action)")
         full = [old.gather_rows(old.owned_nodes, np.asarray(a)) for a in (self.solver.x, self.solver.v_half, self.solver.x_ref_load)]
         new = Partition(old.comm, owner)
+        new.axes = old.axes
         self._place(new)
         installed = [t for t in self.terms[1:] if t.kernel is not None]
         self.terms = [self.model] + [t.migrate(self, old, new) for t in self.terms[1:]]

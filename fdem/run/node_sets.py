@@ -107,13 +107,16 @@ class NodeSets(Term):
         out.active = []
         return out
 
+    def on_particles(self, in_cell: np.ndarray) -> bool:
+        """True if a set prescribes nodes of bulk cells (in_cell: (n_nodes,) bool), which a
+        migration would have to move between the ranks."""
+        return any(len(s.nodes) and in_cell[s.nodes].any() for s in getattr(self, "whole", self.sets))
+
     def migrate(self, run, old, new) -> "NodeSets":
         """Node sets on the membrane (every rank's) follow no particle; sets on particle nodes
         would have to move their prescribed dofs and reactions between the ranks: refused."""
-        shared = new.shared_nodes
-        if any(len(s.nodes) and not shared[s.nodes].all() for s in getattr(self, "whole", self.sets)):
-            raise ConfigError("boundary node sets on particles cannot follow them to other MPI ranks: "
-                              "set run.migrate_every = 0 for this run (docs/parallel.md, \"Migration\")")
+        if self.on_particles(~new.shared_nodes):
+            raise ConfigError("boundary node sets on particles cannot follow them to other MPI ranks (docs/parallel.md, \"Migration\")")
         return self
 
     def release_times(self) -> list[float]:

@@ -49,6 +49,19 @@ def test_coordinate_bisection_balances_the_weights_and_gives_the_same_parts_for_
     assert coordinate_bisection(row, np.ones(10), 2).tolist() == [0] * 5 + [1] * 5
 
 
+def test_coordinate_bisection_keeps_its_cut_axes_when_told_them():
+    """A repartition of moved points (Run.rebalance) keeps the first split's cut axes: a sample
+    stretched across its cuts keeps its parts; chosen afresh, the cuts turn with the longest side."""
+    rng = np.random.default_rng(5)
+    pts, w = rng.random((300, 3)) * [4.0, 2.0, 1.0], rng.random(300) + 0.5
+    axes: dict = {}
+    part = coordinate_bisection(pts, w, 4, axes)
+    assert axes[(0, 4)] == 0 and len(axes) == 3  # the first cut across x, the longest side
+    stretched = pts * [1.0, 5.0, 1.0]  # y is now the longest side
+    assert np.array_equal(coordinate_bisection(stretched, w, 4, dict(axes)), part)
+    assert np.mean(coordinate_bisection(stretched, w, 4) != part) > 0.3
+
+
 @pytest.mark.parametrize("pts, w, n, what", [
     (np.zeros((1, 3)), np.ones(1), 2, "1 particles cannot be split over 2 ranks"),
     (np.zeros((3, 3)), np.ones(2), 2, "3 points but 2 weights"),
