@@ -210,9 +210,10 @@ def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_
 
 def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_path):
     """`fdem sample`'s short packing (tests/experiments/test_sample.py): the cylinder wall and the
-    platens against the particles of two ranks."""
+    platens against the particles of two ranks, which are split anew every 400 steps (the wall
+    rebuilt on each rank's surface; the one process searches at those steps too)."""
     for n in (1, 2):
-        p = mpirun(n, Path(__file__).with_name("sample_run.py"), tmp_path / f"s{n}", cwd=tmp_path)
+        p = mpirun(n, Path(__file__).with_name("sample_run.py"), tmp_path / f"s{n}", "run.migrate_every=400", cwd=tmp_path)
         assert p.returncode == 0, p.stdout + p.stderr
     a, b = (json.loads((tmp_path / f"s{n}" / "sample.json").read_text()) for n in (1, 2))
     assert a["particles"] == b["particles"]  # the hulls and their placements, every float to the last bit
@@ -220,4 +221,5 @@ def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_pa
     assert a["packing"]["largest_rigid_misfit_m"] == b["packing"]["largest_rigid_misfit_m"]
     s2 = json.loads((tmp_path / "s2" / "summary.json").read_text())
     assert s2["ranks"] == 2 and s2["steps"] == json.loads((tmp_path / "s1" / "summary.json").read_text())["steps"]
+    assert s2["migrations"] >= s2["steps"] // 400 - 2 > 10
     assert max(st["wall_pressure_Pa"] for st in b["packing"].values() if isinstance(st, dict) and "wall_pressure_Pa" in st) > 0
