@@ -10,7 +10,7 @@ C++, so that the positions are bitwise those of one process; the ranks' shares o
 and counts are summed here in rank order (reproducible for a given rank count).
 
     run = Run(model, terms, ..., comm=comm)   # comm: an mpi4py communicator; the Run splits the
-                                              # particles (Run._bisection), each term distributes itself
+                                              # particles (fdem.parallel.migration.bisection), each term distributes itself
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from fdem.analysis import fragments
 from fdem.config.params import Param, Section, at_least, finite, interval, nonnegative, one_of, positive
 from fdem.errors import ConfigError, FdemError, InstabilityError
 from fdem.geometry import meshing
+from fdem.parallel import migration
 from fdem.physics import bulk as bulk_mod
 from fdem.physics import contact as contact_mod
 from fdem.physics.term import Term
@@ -141,11 +142,11 @@ class Run:
             from fdem.parallel.partition import Partition
 
             axes: dict = {}
-            self.partition = Partition(comm, self._bisection(model.layout.X, None, int(comm.Get_size()), axes))
+            self.partition = Partition(comm, migration.bisection(self, model.layout.X, None, int(comm.Get_size()), axes))
             self.partition.axes = axes
         if self.partition is not None:
             part = self.partition
-            self._place(part)
+            migration.place(self, part)
             self.terms = [model] + [t.distribute(part) for t in self.terms[1:]]
             self.node_sets = next((t for t in self.terms if isinstance(t, NodeSets)), None)
             self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:], cells=part.cell_owner == part.rank)
@@ -206,94 +207,19 @@ class Run:
                    gravity=cfg.get("loading", {}).get("gravity", (0.0, 0.0, 0.0)), threads=cfg["run"]["threads"],
                    node_sets=sets, name=name, comm=comm, migrate_every=cfg["run"]["migrate_every"])
 
-    # --- MPI ranks: the partition and migration ---------------------------------------------------
-    def _place(self, part) -> None:
-        """The cells, nodes and CIEs of the ranks of a partition (part.owner given)."""
-        part.cell_owner = part.owner[np.asarray(self.particles.particle_of_cell)]
-        part.owned_nodes, part.shared_nodes = bulk_mod.node_ownership(self.model, part.cell_owner == part.rank)
-        coh = self.term("cohesive")
-        whole = coh.whole if coh is not None and coh.whole is not None else coh
-        part.cie_cells = whole.cells if whole is not None else np.zeros((0, 2), np.int32)
-        part.n_cie = len(part.cie_cells)
-
+    # --- MPI ranks: the split and migration (fdem/parallel/migration.py) -------------------------
     def centroids(self, x: np.ndarray | None = None, cells: np.ndarray | None = None) -> np.ndarray:
-        """(n_particles, 3) the centroid of every particle: the mean over its tets of their
-        vertices' mean, at positions x (default: the current ones) [m]. cells: a mask of the
-        cells to count here; on MPI ranks (x None) each rank's own, summed over the ranks in
-        rank order (the same on every rank)."""
-        pc = np.asarray(self.particles.particle_of_cell)
-        n = int(self.particles.n_particles)
-        distributed = x is None and self.partition is not None
-        if x is None:
-            x = np.asarray(self.solver.x)
-            if self.partition is not None:
-                cells = self.partition.cell_owner == self.partition.rank
-        keep = np.ones(len(pc), dtype=bool) if cells is None else np.asarray(cells, dtype=bool)
-        centre = x[self.model.layout.cell_nodes[keep, :4]].mean(axis=1)
-        count = np.bincount(pc[keep], minlength=n).astype(float)
-        sums = np.stack([np.bincount(pc[keep], weights=centre[:, d], minlength=n) for d in range(3)], axis=1)
-        if distributed:
-            count, sums = self.sum(count), self.sum(sums)
-        return sums / np.maximum(count, 1.0)[:, None]
-
-    def _bisection(self, x: np.ndarray | None, cells, n_parts: int, axes: dict | None = None) -> np.ndarray:
-        """The rank of every particle: coordinate bisection of the centroids at x, weighted by
-        the particles' tets, its cuts along `axes` (filled if empty; fdem.parallel.partition)."""
-        from fdem.parallel.partition import coordinate_bisection
-
-        pc = np.asarray(self.particles.particle_of_cell)
-        weights = np.bincount(pc, minlength=int(self.particles.n_particles)).astype(float)
-        return coordinate_bisection(self.centroids(x, cells), weights, n_parts, axes)
+        """(n_particles, 3) the particles' centroids at x (default: now; fdem.parallel.migration)."""
+        return migration.centroids(self, x, cells)
 
     def rebalance(self) -> int:
-        """On MPI ranks: the coordinate bisection of the particles' current centroids (weighted by
-        their tets, its cuts along the axes of the first split); the particles whose rank it
-        changes migrate (Run.migrate).
-        A migration makes the contact terms search anew, which changes the results in the last
-        bits and then more (the search schedule matters a little: docs/parallel.md,
-        "Migration"); so a one-process run searches here too (Term.resplit), and 1 and N ranks
-        stay bitwise equal. Returns how many particles moved. Collective."""
-        if self.partition is None:  # the searches a migration makes, as on MPI ranks
-            for t in self.terms[1:]:
-                t.resplit(self)
-            return 0
-        owner = self._bisection(None, None, self.partition.size, dict(self.partition.axes))  # the first split's cut axes
-        moved = int(np.sum(owner != self.partition.owner))
-        self.migrate(owner)  # also when none moves: the same searches as on any rank count
-        return moved
+        """The particles split anew by their current centroids, and migrated (on MPI ranks; in
+        one process the same searches): fdem.parallel.migration.rebalance. Collective."""
+        return migration.rebalance(self)
 
     def migrate(self, owner: np.ndarray, before_load: bool = False) -> None:
-        """The particles go to the ranks `owner` (n_particles,) with their state: the nodes'
-        positions, velocities and load reference, the CIEs' damage and energies, the contact
-        couples' friction springs (docs/parallel.md, "Migration"). Collective, between steps;
-        the results continue as if nothing had moved (a search follows on every rank).
-        before_load: the state is about to be replaced (a checkpoint's restore): only the layout
-        of the ranks is made."""
-        from fdem.parallel.partition import Partition
-
-        old = self.partition
-        if old is None:
-            raise ConfigError("migrate: this run is not split over MPI ranks")
-        if not before_load and self.solver.terms_current:
-            raise RuntimeError("migrate: this step's forces are computed already; migrate before them (a run's first action)")
-        full = [old.gather_rows(old.owned_nodes, np.asarray(a)) for a in (self.solver.x, self.solver.v_half, self.solver.x_ref_load)]
-        new = Partition(old.comm, owner)
-        new.axes = old.axes
-        self._place(new)
-        installed = [t for t in self.terms[1:] if t.kernel is not None]
-        self.terms = [self.model] + [t.migrate(self, old, new) for t in self.terms[1:]]
-        self.node_sets = next((t for t in self.terms if isinstance(t, NodeSets)), None)
-        blocks = [bulk_mod.block_of_cells(self.model, new.cell_owner == new.rank)]
-        self.solver.redistribute(blocks, new.node_flags(), new.rank == 0, *[np.ascontiguousarray(a, dtype=float) for a in full],
-                                 before_load=before_load)
-        now = [t for t in self.terms[1:] if t.kernel is not None]
-        if len(now) != len(installed):
-            raise RuntimeError("migrate: a term lost or gained its kernel")
-        for k, (a, b) in enumerate(zip(installed, now)):
-            if a.kernel is not b.kernel:
-                self.solver.replace_term(k, b.kernel)
-        self.partition = new
-        self.migrations += 1
+        """The particles to the ranks `owner`, with their state: fdem.parallel.migration.migrate."""
+        migration.migrate(self, owner, before_load)
 
     def term(self, name: str):
         """The term of that name, or None."""
