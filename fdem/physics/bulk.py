@@ -288,15 +288,18 @@ def block_of_cells(model: BulkModel, cells: np.ndarray):
     return blk
 
 
+def nodes_of_cells(model: BulkModel, cells: np.ndarray | None = None) -> np.ndarray:
+    """(n_nodes,) bool: the nodes of the cells `cells` (mask; None: of every cell)."""
+    lay = model.layout
+    out = np.zeros(lay.n_nodes, dtype=bool)
+    out[(lay.cell_nodes if cells is None else lay.cell_nodes[np.asarray(cells, dtype=bool)]).ravel()] = True
+    return out
+
+
 def node_ownership(model: BulkModel, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(own, shared) node masks of an MPI rank whose cells are `cells` (mask): the nodes of its
     cells, and the nodes of no cell (a membrane: every rank advances it alike)."""
-    lay = model.layout
-    in_cell = np.zeros(lay.n_nodes, dtype=bool)
-    in_cell[lay.cell_nodes.ravel()] = True
-    mine = np.zeros(lay.n_nodes, dtype=bool)
-    mine[lay.cell_nodes[np.asarray(cells, dtype=bool)].ravel()] = True
-    return mine, ~in_cell
+    return nodes_of_cells(model, cells), ~nodes_of_cells(model)
 
 
 def with_mass_scaling(model: BulkModel, omega2_cap: float) -> tuple[BulkModel, float]:

@@ -220,25 +220,22 @@ class CohesiveModel(Term):
         if self.whole is None:
             raise ConfigError("cohesive: only an MPI rank's share of a model can migrate")
         local = self.whole.distribute(new)
-        moving = np.flatnonzero(new.cell_owner[self.cells[:, 0]] != new.rank)  # this rank's CIEs that leave it
-        sent = (self.global_index[moving], self.elements.pack_records(np.ascontiguousarray(moving, dtype=np.int32)))
-        came = dict(enumerate(new.comm.allgather(sent)))
-        came[new.rank] = (self.global_index, self.elements.pack_records(np.arange(self.n_cie, dtype=np.int32)))  # and those it keeps
         size = local.elements.record_bytes
-        where = np.full(self.whole.n_cie, -1, dtype=np.int64)  # global CIE -> (rank, record) of its state
-        rank_of = np.full(self.whole.n_cie, -1, dtype=np.int64)
-        for r, (idx, _) in came.items():
-            where[idx], rank_of[idx] = np.arange(len(idx)), r
-        g = local.global_index
-        if np.any(rank_of[g] < 0):
-            raise RuntimeError(f"cohesive: rank {new.rank} received no state for {int(np.sum(rank_of[g] < 0))} of its CIEs")
-        buf = bytearray(size * len(g))
-        for r, (idx, rec) in came.items():
-            k = np.flatnonzero(rank_of[g] == r)
-            src = np.frombuffer(rec, dtype=np.uint8).reshape(-1, size) if size else np.zeros((0, 0), np.uint8)
-            rows = np.frombuffer(buf, dtype=np.uint8).reshape(-1, size)
-            rows[k] = src[where[g[k]]]
-        local.elements.unpack_records(bytes(buf), np.arange(local.n_cie, dtype=np.int32))
+        mine = np.frombuffer(self.elements.pack_records(np.arange(self.n_cie, dtype=np.int32)), dtype=np.uint8).reshape(-1, size)
+        moving = new.cell_owner[self.cells[:, 0]] != new.rank  # this rank's CIEs that leave it
+        came = dict(enumerate(new.comm.allgather((self.global_index[moving], mine[moving]))))
+        came[new.rank] = (self.global_index, mine)  # and those it keeps
+        rows = np.zeros((local.n_cie, size), dtype=np.uint8)
+        filled = np.zeros(local.n_cie, dtype=bool)
+        slot = np.full(self.whole.n_cie, -1, dtype=np.int64)  # global CIE -> its row here
+        slot[local.global_index] = np.arange(local.n_cie)
+        for idx, rec in came.values():
+            k = slot[idx]
+            rows[k[k >= 0]] = rec[k >= 0]
+            filled[k[k >= 0]] = True
+        if not filled.all():
+            raise RuntimeError(f"cohesive: rank {new.rank} received no state for {int(np.sum(~filled))} of its CIEs")
+        local.elements.unpack_records(rows.tobytes(), np.arange(local.n_cie, dtype=np.int32))
         return local
 
     def summary(self, run, rows: list[dict]) -> dict:

@@ -132,9 +132,7 @@ class Run:
         # rank; the solver then keeps this rank's cells, and every term its own share
         self.partition = None
         self.migrate_every = int(migrate_every)
-        in_cell = np.zeros(model.layout.n_nodes, dtype=bool)
-        in_cell[model.layout.cell_nodes.ravel()] = True
-        if node_sets is not None and node_sets.on_particles(in_cell):
+        if node_sets is not None and node_sets.on_particles(bulk_mod.nodes_of_cells(model)):
             self.migrate_every = 0  # prescribed particle nodes keep their rank: no migration (and the same searches on any rank count)
         self.comm = comm  # an MPI-capable run (also of one rank): its search schedule is that of any rank count
         self.migrations = 0  # Run.migrate calls (a checkpoint's restore included)
@@ -208,10 +206,6 @@ class Run:
                    node_sets=sets, name=name, comm=comm, migrate_every=cfg["run"]["migrate_every"])
 
     # --- MPI ranks: the split and migration (fdem/parallel/migration.py) -------------------------
-    def centroids(self, x: np.ndarray | None = None, cells: np.ndarray | None = None) -> np.ndarray:
-        """(n_particles, 3) the particles' centroids at x (default: now; fdem.parallel.migration)."""
-        return migration.centroids(self, x, cells)
-
     def rebalance(self) -> int:
         """The particles split anew by their current centroids, and migrated (on MPI ranks; in
         one process the same searches): fdem.parallel.migration.rebalance. Collective."""
