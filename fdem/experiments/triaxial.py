@@ -368,9 +368,11 @@ class TriaxialTest:
 
     def update_surface(self) -> None:
         """The particle surface of the membrane contact: exterior faces and fracture faces (on MPI
-        ranks, of this rank's particles: the run's own cohesive term)."""
+        ranks, of this rank's particles: the run's own cohesive term). Renewed on every rank when
+        the whole model's broken count changes: the same steps as one process, and a count that
+        is the same on every rank (the checkpoint keeps rank 0's experiment state)."""
         coh = self.engine.cohesive
-        n = int(coh.elements.n_broken) if coh is not None and coh.n_cie else 0
+        n = int(self.engine.sum(int(coh.elements.n_broken) if coh is not None and coh.n_cie else 0))
         if n != self.state["n_broken_surface"]:
             tri = np.concatenate([self.surface0, membrane_mod.fracture_triangles(self.model, coh)])
             self.mcontact.set_particle_surface(tri)
@@ -459,7 +461,8 @@ class TriaxialTest:
             if target not in taken and eps >= target - 0.5 * self.cfg["shear"]["history_strain"]:
                 name = f"snapshot_{len(self.state['snapshots']):02d}.npz"
                 x, broken = run.positions(), run.broken_cie()  # the whole model (collective on MPI ranks)
-                np.savez_compressed(self.out_dir / "snapshots" / name, x=x, broken=broken)
+                if self.rank == 0:  # the run folder's (the other ranks' scratch folders do not survive a resume)
+                    np.savez_compressed(self.out_dir / "snapshots" / name, x=x, broken=broken)
                 self.state["snapshots"].append({"target": target, "eps_a": eps, "file": name, "q_Pa": run.rows[-1]["q_Pa"]})
 
     # --- running -----------------------------------------------------------------------------------

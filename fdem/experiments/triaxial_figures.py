@@ -77,7 +77,7 @@ def finalize(test, run, folder, summary: dict) -> None:
               "eps_v_end", "eps_v_max", "M"):
         summary[k] = res.get(k, math.nan)  # nan, not absent, in a shearing too short to analyse
     snaps = st["snapshots"]
-    if snaps:
+    if snaps and test.rank == 0:  # rank 0 writes the run folder and holds the snapshots (take_snapshots)
         pics = [dict(s, **np.load(test.out_dir / "snapshots" / s["file"])) for s in snaps]
         if len(pics) >= 2:
             summary["shear_band"] = breakage_location(test, pics[0], pics[-1], volumes)

@@ -429,10 +429,9 @@ class MembraneContact(Term):
             raise ConfigError(f"membrane contact: {e}") from None
 
     def set_particle_surface(self, triangles: np.ndarray) -> None:
-        given = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
-        if self.surface is not None and self.kernel.stats()["surface_changes"] > 0 and np.array_equal(given, self.surface):
-            return  # installed already (after a migration, say): no change
-        self.surface = given
+        """The particle surface (exterior and fracture faces of every particle; on MPI ranks this
+        rank's are kept), installed at the next compute, with a search."""
+        self.surface = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
         if self.own_nodes is not None:  # this rank's particles' faces only
             triangles = np.asarray(triangles).reshape(-1, 3)
             triangles = triangles[self.own_nodes[triangles].all(axis=1)]

@@ -208,6 +208,29 @@ def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_
     assert (tmp_path / "tx2" / "stress_strain.png").is_file() and (tmp_path / "tx2" / "membrane.pvd").is_file()
 
 
+def test_a_triaxial_test_on_two_ranks_killed_in_the_shearing_and_resumed_writes_the_same_history(tmp_path):
+    """The run the demo triaxial makes on 2 ranks: CIEs break on both ranks (their fracture
+    faces join the surface the membrane touches), the particles migrate, the run is killed in
+    the shearing and resumed from its checkpoint; its history equals the uninterrupted one's
+    byte for byte, and so does its summary's migration count."""
+    weak = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=1500"]
+    p = mpirun(2, TRIAXIAL, tmp_path / "whole", *weak, cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--kill-at", "0.001", *weak, cwd=tmp_path)
+    assert p.returncode != 0 and not (tmp_path / "killed" / "history.csv").exists()
+    assert (tmp_path / "killed" / "history.csv.partial").read_text().count("\n") > 3
+    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--resume", *weak, cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    whole = (tmp_path / "whole" / "history.csv").read_text()
+    assert (tmp_path / "killed" / "history.csv").read_text() == whole
+    k, h = history(tmp_path / "whole")
+    col = {c: i for i, c in enumerate(k)}
+    assert h[-1, col["broken_cie"]] > 50 and h[-1, col["stage"]] == 1
+    s1 = json.loads((tmp_path / "whole" / "summary.json").read_text())
+    s2 = json.loads((tmp_path / "killed" / "summary.json").read_text())
+    assert s1["migrations"] >= 1 and s2["migrations"] == s1["migrations"]
+
+
 def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_path):
     """`fdem sample`'s short packing (tests/experiments/test_sample.py): the cylinder wall and the
     platens against the particles of two ranks, which are split anew every 400 steps (the wall
