@@ -11,3 +11,8 @@ class ConfigError(FdemError, ValueError):
 
 class InstabilityError(FdemError, RuntimeError):
     """The run became unstable (NaN, energy blow-up, inverted element) and was stopped."""
+
+
+class InternalError(Exception):
+    """An invariant of the code broke (a bug, not bad input, not an unstable run): not a
+    RuntimeError, so that the run does not report it as an instability."""

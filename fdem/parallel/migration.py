@@ -1,14 +1,14 @@
 """The particles of a run over its MPI ranks as they move: the split by their current centroids
 and the migration of the particles whose rank it changes, with their state (docs/parallel.md,
-"Migration"). Functions of an fdem.run.driver.Run (its methods centroids, rebalance and migrate
-call them); every one is collective on the run's ranks.
+"Migration"). Functions of an fdem.run.driver.Run (its methods rebalance and migrate call
+them); every one is collective on the run's ranks.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from fdem.errors import ConfigError
+from fdem.errors import ConfigError, InternalError
 from fdem.parallel.partition import Partition, coordinate_bisection
 from fdem.physics import bulk as bulk_mod
 
@@ -23,19 +23,18 @@ def place(run, part: Partition) -> None:
     part.n_cie = len(part.cie_cells)
 
 
-def centroids(run, x: np.ndarray | None = None, cells: np.ndarray | None = None) -> np.ndarray:
+def centroids(run, x: np.ndarray | None = None) -> np.ndarray:
     """(n_particles, 3) the centroid of every particle: the mean over its tets of their vertices'
-    mean, at positions x (default: the current ones) [m]. cells: a mask of the cells to count;
-    on MPI ranks (x None) each rank's own, summed over the ranks in rank order (the same on every
-    rank)."""
+    mean, at positions x (default: the current ones) [m]; on MPI ranks (x None) each rank's own
+    cells, summed over the ranks in rank order (the same on every rank)."""
     pc = np.asarray(run.particles.particle_of_cell)
     n = int(run.particles.n_particles)
     distributed = x is None and run.partition is not None
+    keep = np.ones(len(pc), dtype=bool)
     if x is None:
         x = np.asarray(run.solver.x)
         if run.partition is not None:
-            cells = run.partition.cell_owner == run.partition.rank
-    keep = np.ones(len(pc), dtype=bool) if cells is None else np.asarray(cells, dtype=bool)
+            keep = run.partition.cell_owner == run.partition.rank
     centre = x[run.model.layout.cell_nodes[keep, :4]].mean(axis=1)
     count = np.bincount(pc[keep], minlength=n).astype(float)
     sums = np.stack([np.bincount(pc[keep], weights=centre[:, d], minlength=n) for d in range(3)], axis=1)
@@ -44,12 +43,12 @@ def centroids(run, x: np.ndarray | None = None, cells: np.ndarray | None = None)
     return sums / np.maximum(count, 1.0)[:, None]
 
 
-def bisection(run, x: np.ndarray | None, cells, n_parts: int, axes: dict | None = None) -> np.ndarray:
+def bisection(run, x: np.ndarray | None, n_parts: int, axes: dict | None = None) -> np.ndarray:
     """The rank of every particle: coordinate bisection of the centroids at x, weighted by the
     particles' tets, its cuts along `axes` (filled if empty)."""
     pc = np.asarray(run.particles.particle_of_cell)
     weights = np.bincount(pc, minlength=int(run.particles.n_particles)).astype(float)
-    return coordinate_bisection(centroids(run, x, cells), weights, n_parts, axes)
+    return coordinate_bisection(centroids(run, x), weights, n_parts, axes)
 
 
 def rebalance(run) -> int:
@@ -63,7 +62,7 @@ def rebalance(run) -> int:
         for t in run.terms[1:]:
             t.resplit(run)
         return 0
-    owner = bisection(run, None, None, run.partition.size, dict(run.partition.axes))  # the first split's cut axes
+    owner = bisection(run, None, run.partition.size, dict(run.partition.axes))  # the first split's cut axes
     moved = int(np.sum(owner != run.partition.owner))
     migrate(run, owner)  # also when none moves: the same searches as on any rank count
     return moved
@@ -80,9 +79,11 @@ def migrate(run, owner: np.ndarray, before_load: bool = False) -> None:
     old = run.partition
     if old is None:
         raise ConfigError("migrate: this run is not split over MPI ranks")
+    if run.node_sets is not None and run.node_sets.on_particles(~old.shared_nodes):  # before any term has moved
+        raise ConfigError("boundary node sets on particles cannot follow them to other MPI ranks (docs/parallel.md, \"Migration\")")
     solver = run.solver
     if not before_load and solver.terms_current:
-        raise RuntimeError("migrate: this step's forces are computed already; migrate before them (a run's first action)")
+        raise InternalError("migrate: this step's forces are computed already; migrate before them (a run's first action)")
     full = [old.gather_rows(old.owned_nodes, np.asarray(a)) for a in (solver.x, solver.v_half, solver.x_ref_load)]
     new = Partition(old.comm, owner)
     new.axes = old.axes
@@ -95,7 +96,7 @@ def migrate(run, owner: np.ndarray, before_load: bool = False) -> None:
                         before_load=before_load)
     now = [t for t in run.terms[1:] if t.kernel is not None]
     if len(now) != len(installed):
-        raise RuntimeError("migrate: a term lost or gained its kernel")
+        raise InternalError("migrate: a term lost or gained its kernel")
     for k, (a, b) in enumerate(zip(installed, now)):
         if a.kernel is not b.kernel:
             solver.replace_term(k, b.kernel)

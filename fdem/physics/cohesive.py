@@ -15,7 +15,7 @@ import numpy as np
 
 from fdem import _kernels
 from fdem.config.params import Param, Section, interval, nonnegative, one_of, positive
-from fdem.errors import ConfigError
+from fdem.errors import ConfigError, InternalError
 from fdem.physics.term import Term, kernel_params
 
 MIXED_MODE_LAWS = {"power-law": _kernels.cohesive.MixedMode.PowerLaw,
@@ -178,7 +178,9 @@ class CohesiveModel(Term):
 
     @property
     def kernel(self):
-        return self.elements if self.n_cie else None
+        # an MPI rank's share is installed even when empty: a migration may bring CIEs to it
+        # (the solver's terms stay the same on every rank and through every migration)
+        return self.elements if self.n_cie or (self.whole is not None and self.whole.n_cie) else None
 
     @property
     def n_cie(self) -> int:
@@ -234,7 +236,7 @@ class CohesiveModel(Term):
             rows[k[k >= 0]] = rec[k >= 0]
             filled[k[k >= 0]] = True
         if not filled.all():
-            raise RuntimeError(f"cohesive: rank {new.rank} received no state for {int(np.sum(~filled))} of its CIEs")
+            raise InternalError(f"cohesive: rank {new.rank} received no state for {int(np.sum(~filled))} of its CIEs")
         local.elements.unpack_records(rows.tobytes(), np.arange(local.n_cie, dtype=np.int32))
         return local
 

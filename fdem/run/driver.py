@@ -135,12 +135,12 @@ class Run:
         if node_sets is not None and node_sets.on_particles(bulk_mod.nodes_of_cells(model)):
             self.migrate_every = 0  # prescribed particle nodes keep their rank: no migration (and the same searches on any rank count)
         self.comm = comm  # an MPI-capable run (also of one rank): its search schedule is that of any rank count
-        self.migrations = 0  # Run.migrate calls (a checkpoint's restore included)
+        self.migrations = 0  # migrations of the run (a resumed run: since it began; checkpointed)
         if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
             from fdem.parallel.partition import Partition
 
             axes: dict = {}
-            self.partition = Partition(comm, migration.bisection(self, model.layout.X, None, int(comm.Get_size()), axes))
+            self.partition = Partition(comm, migration.bisection(self, model.layout.X, int(comm.Get_size()), axes))
             self.partition.axes = axes
         if self.partition is not None:
             part = self.partition
@@ -163,8 +163,8 @@ class Run:
         self.solver.mass_damping = damping["mass"]
         g = np.asarray(gravity, dtype=float)
         self.solver.set_loads(model.mass[:, None] * g[None, :])
-        if node_sets is not None:
-            node_sets.apply(self.solver, 0.0)
+        if self.node_sets is not None:
+            self.node_sets.apply(self.solver, 0.0)  # on MPI ranks the rank's own share of the sets (distribute)
         self.solver.initialise()
         self._joined = None
         self._scratch: dict[str, Path] = {}  # MPI ranks other than 0: out_dir -> scratch folder (output_folder)
@@ -491,6 +491,7 @@ class Run:
             if checkpoints is not None:
                 resume.check_config(checkpoints.config_text)
             resume.restore(self)
+            self.migrations = int(resume.state.get("migrations", 0))  # the run's, not the restore's own
             if checkpoints is not None:
                 checkpoints.set_state(resume.state.get("experiment", {}))
             position = resume.state["position"]
@@ -518,6 +519,7 @@ class Run:
         def state(pos: dict) -> dict:
             return {"position": pos, "columns": columns, "rows": ckpt.jsonable_rows(history.rows),
                     "partition": None if self.partition is None else self.partition.owner.tolist(),
+                    "migrations": self.migrations,
                     "wall_s": wall_before + wallclock.perf_counter() - t0,
                     "frames": [list(f) for f in series.frames] if series else [],
                     "experiment": checkpoints.get_state()}

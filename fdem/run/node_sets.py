@@ -113,34 +113,48 @@ class NodeSets(Term):
         return any(len(s.nodes) and in_cell[s.nodes].any() for s in getattr(self, "whole", self.sets))
 
     def migrate(self, run, old, new) -> "NodeSets":
-        """Node sets on the membrane (every rank's) follow no particle; sets on particle nodes
-        would have to move their prescribed dofs and reactions between the ranks: refused."""
-        if self.on_particles(~new.shared_nodes):
-            raise ConfigError("boundary node sets on particles cannot follow them to other MPI ranks (docs/parallel.md, \"Migration\")")
+        """Node sets on the membrane (every rank's) follow no particle. Sets on particle nodes
+        would have to move their prescribed dofs and reactions between the ranks: such a run
+        does not migrate (Run: migrate_every = 0; fdem.parallel.migration.migrate refuses it)."""
         return self
 
     def release_times(self) -> list[float]:
         return sorted({s.until for s in self.sets if math.isfinite(s.until)})
 
-    def reactions(self, solver) -> dict:
-        """Support reaction force [N] summed over each active node set, per axis."""
+    def reactions(self, solver, booked=None) -> dict:
+        """Support reaction force [N] summed over each active node set, per axis. booked: (n_nodes,)
+        bool, the nodes whose reactions count (an MPI rank's share; default all)."""
         r = np.asarray(solver.reaction)
         out, k = {}, 0
         for s in self.sets:
             f = np.zeros(3)
             if s in self.active:
                 n = len(s.nodes) * len(s.components)
-                f[s.components] = r[k:k + n].reshape(len(s.nodes), len(s.components)).sum(axis=0)
+                rs = r[k:k + n].reshape(len(s.nodes), len(s.components))
+                f[s.components] = (rs if booked is None else rs[booked[s.nodes]]).sum(axis=0)
                 k += n
             out[s.name] = f
         return out
 
     def columns(self, run, e: dict) -> dict:
-        row = {}
-        for name, f in self.reactions(run.solver).items():
-            for i, a in enumerate(AXES):
-                row[f"force_{name}_{a}_N"] = f[i]
+        """The sets' reactions and mean z displacements; on MPI ranks every rank's share, summed
+        over the ranks (a shared node's by rank 0 only)."""
+        part = run.partition
+        booked = None if part is None else part.owned_nodes | (part.shared_nodes & (part.rank == 0))
         x = run.solver.x
+        vals = []
+        for name, f in self.reactions(run.solver, booked).items():
+            vals.extend(f)
         for s in self.sets:
-            row[f"disp_{s.name}_z_m"] = float(np.mean(x[s.nodes, 2] - self.X[s.nodes, 2]))
+            mine = s.nodes if booked is None else s.nodes[booked[s.nodes]]
+            vals.extend([float(np.sum(x[mine, 2] - self.X[mine, 2])), float(len(mine))])
+        vals = run.sum(np.array(vals, dtype=float))
+        row, k = {}, 0
+        for s in self.sets:
+            for i, a in enumerate(AXES):
+                row[f"force_{s.name}_{a}_N"] = float(vals[k + i])
+            k += 3
+        for s in self.sets:
+            row[f"disp_{s.name}_z_m"] = float(vals[k] / vals[k + 1]) if vals[k + 1] > 0 else math.nan
+            k += 2
         return row
