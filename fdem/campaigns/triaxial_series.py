@@ -1,6 +1,6 @@
 """`fdem triaxial-series`: the paper's triaxial study from one sample (Sect. 5; docs/triaxial-study.md).
 
-    fdem triaxial-series demos/triaxial_demo.toml --sample results/sample-demo --out results/series
+    fdem triaxial-series demos/triaxial_demo.toml --sample demos/sample-demo --out results/series
     mpirun -n 2 fdem triaxial-series ... (the runs split over the ranks)
 
 Runs, each a `fdem triaxial` run in its own folder of the series folder:
