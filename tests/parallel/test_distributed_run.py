@@ -107,6 +107,22 @@ def test_contact_forces_across_the_rank_boundary_are_equal_and_opposite(tmp_path
     assert np.abs(p[:, :3]).max() < 1e-13 * p[:, 3].min()
 
 
+def test_node_sets_on_particles_of_both_ranks_give_the_reactions_and_displacements_of_one_process(tmp_path):
+    """[boundary] sets on particles (the bisection along the sample's axis puts the bottom set on
+    rank 0's particles, the top set on rank 1's): each rank prescribes its own share, and the
+    sets' reaction and displacement columns are summed over the ranks."""
+    one, two = run_tiny(tmp_path, 1, "sets", 900), run_tiny(tmp_path, 2, "sets", 900)
+    keys = list(one["keys"])
+    col = {k: i for i, k in enumerate(keys)}
+    h1, h2 = one["history"], two["history"]
+    assert len(set(two["owner"].tolist())) == 2
+    np.testing.assert_array_equal(two["x"], one["x"])
+    assert h1[-1, col["disp_top_z_m"]] == pytest.approx(-3.0 * 900 * 1.5e-8, rel=1e-9) and h1[-1, col["disp_bottom_z_m"]] == 0.0
+    assert h1[-1, col["force_top_z_N"]] > 100.0  # the grains push back on the top set
+    for k in ("force_top_z_N", "force_bottom_z_N", "force_top_x_N", "disp_top_z_m", "disp_bottom_z_m"):
+        np.testing.assert_allclose(h2[:, col[k]], h1[:, col[k]], rtol=1e-12, atol=1e-12 * np.abs(h1[:, col[k]]).max(), err_msg=k)
+
+
 def test_a_single_particle_cannot_be_split_over_two_ranks(tmp_path):
     p = mpirun(2, "-m", "fdem", "contact", "--set", "mesh.h=0.02", "--set", "time.duration=1e-6", "--out", tmp_path / "out",
                cwd=tmp_path)

@@ -14,6 +14,8 @@ migrate  press, and every `steps`/3 steps every particle moves to the next rank 
          as the run's migration action does), with its nodes, CIE damage and contact springs
 restart-migrated  as restart, the particles moved to the next rank before the checkpoint: the
          restored run (built with the first split) takes the split the checkpoint was written on
+sets     pressed by prescribed node sets instead of platens (`[boundary]`: the nodes within 3 mm
+         of the bottom held, those within 3 mm of the top moving down at 3 m/s)
 
 Rank 0 writes OUT.npz: the history, the final node positions (the whole model, gathered), the
 total momentum at every history row, the ghost nodes of rank 0. Used by
@@ -43,6 +45,10 @@ def build(mode: str, comm) -> Run:
     cfg = config.load(BREAKAGE, None, sets)
     cfg["boundary"] = {}
     cfg["platens"] = {}
+    if mode == "sets":
+        held = {"depth": 3e-3, "components": "xyz", "until": float("inf")}
+        cfg["boundary"] = {"bottom": {**held, "select": "z_min", "velocity": [0.0, 0.0, 0.0]},
+                           "top": {**held, "select": "z_max", "velocity": [0.0, 0.0, -3.0]}}
     if mode == "press":
         cfg["platens"] = {"bottom": {**PLATEN.defaults(), "at": "z_min"},
                           "top": {**PLATEN.defaults(), "at": "z_max", "velocity": [0.0, 0.0, -3.0]}}

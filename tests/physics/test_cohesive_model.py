@@ -316,3 +316,18 @@ def test_cie_state_records_carry_damage_removal_and_energies_to_other_cies():
         b.unpack_records(rec[:-1], np.array([0, 2], dtype=np.int32))
     with pytest.raises(ValueError, match="no CIE 7"):
         b.unpack_records(rec, np.array([0, 7], dtype=np.int32))
+
+
+def test_an_mpi_ranks_share_without_cies_still_installs_an_empty_cohesive_term():
+    """A rank whose particles have no CIEs keeps a cohesive term (an Elements of 0 CIEs): a
+    migration may bring it CIEs, and the solver's term list must not change (docs/parallel.md)."""
+    from types import SimpleNamespace
+
+    X, nodes = _separate_cies(4)
+    whole = cohesive.build_cohesive(X, nodes, np.zeros((4, 2), dtype=np.int32), MAT, COH, 3, 0.01)
+    mine = whole.distribute(SimpleNamespace(cell_owner=np.array([0], dtype=np.int32), rank=0, cohesive=None))
+    none = whole.distribute(SimpleNamespace(cell_owner=np.array([0], dtype=np.int32), rank=1, cohesive=None))
+    assert mine.n_cie == 4 and mine.kernel is mine.elements
+    assert none.n_cie == 0 and none.kernel is none.elements and none.elements.n_cie == 0
+    assert none.elements.pack_records(np.zeros(0, dtype=np.int32)) == b"" and none.elements.n_broken == 0
+    assert whole.kernel is whole.elements  # one process: the whole model's
