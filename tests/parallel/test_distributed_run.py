@@ -183,16 +183,27 @@ def history(folder: Path) -> tuple[list, np.ndarray]:
     return lines[0].split(","), np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
 
 
-def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_process_bitwise(tmp_path):
+WEAK = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=1500"]
+
+
+@pytest.fixture(scope="module")
+def triaxial_runs(tmp_path_factory):
+    """The short triaxial test of the tiny sample with weak grains on 1 and on 2 ranks, every
+    particle moving to the other rank every 1,500 steps: the run folders tx1, tx2."""
+    tmp = tmp_path_factory.mktemp("triaxial")
+    for n in (1, 2):
+        p = mpirun(n, TRIAXIAL, tmp / f"tx{n}", "--next-rank", *WEAK, cwd=tmp)
+        assert p.returncode == 0, p.stdout + p.stderr
+    return tmp
+
+
+def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_process_bitwise(triaxial_runs):
     """The membrane, the pressure on it and the servo platens are every rank's; the particles and
     their contact with the membrane are split. Consolidation, then shearing to 0.2 %, with weak
     grains: CIEs break and their faces join the surface the membrane touches. Every 1,500 steps
     every particle migrates to the other rank (Run.migrate: its nodes, CIE damage, contact and
     membrane-contact springs); the one process searches at those steps too (Term.resplit)."""
-    weak = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=1500"]
-    for n in (1, 2):
-        p = mpirun(n, TRIAXIAL, tmp_path / f"tx{n}", "--next-rank", *weak, cwd=tmp_path)
-        assert p.returncode == 0, p.stdout + p.stderr
+    tmp_path = triaxial_runs
     k1, h1 = history(tmp_path / "tx1")
     k2, h2 = history(tmp_path / "tx2")
     assert k1 == k2 and h1.shape == h2.shape
@@ -224,25 +235,22 @@ def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_
     assert (tmp_path / "tx2" / "stress_strain.png").is_file() and (tmp_path / "tx2" / "membrane.pvd").is_file()
 
 
-def test_a_triaxial_test_on_two_ranks_killed_in_the_shearing_and_resumed_writes_the_same_history(tmp_path):
+def test_a_triaxial_test_on_two_ranks_killed_in_the_shearing_and_resumed_writes_the_same_history(triaxial_runs, tmp_path):
     """The run the demo triaxial makes on 2 ranks: CIEs break on both ranks (their fracture
     faces join the surface the membrane touches), the particles migrate, the run is killed in
     the shearing and resumed from its checkpoint; its history equals the uninterrupted one's
     byte for byte, and so does its summary's migration count."""
-    weak = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=1500"]
-    p = mpirun(2, TRIAXIAL, tmp_path / "whole", *weak, cwd=tmp_path)
-    assert p.returncode == 0, p.stdout + p.stderr
-    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--kill-at", "0.001", *weak, cwd=tmp_path)
+    whole = triaxial_runs / "tx2"
+    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--next-rank", "--kill-at", "0.001", *WEAK, cwd=tmp_path)
     assert p.returncode != 0 and not (tmp_path / "killed" / "history.csv").exists()
     assert (tmp_path / "killed" / "history.csv.partial").read_text().count("\n") > 3
-    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--resume", *weak, cwd=tmp_path)
+    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--next-rank", "--resume", *WEAK, cwd=tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr
-    whole = (tmp_path / "whole" / "history.csv").read_text()
-    assert (tmp_path / "killed" / "history.csv").read_text() == whole
-    k, h = history(tmp_path / "whole")
+    assert (tmp_path / "killed" / "history.csv").read_text() == (whole / "history.csv").read_text()
+    k, h = history(whole)
     col = {c: i for i, c in enumerate(k)}
     assert h[-1, col["broken_cie"]] > 50 and h[-1, col["stage"]] == 1
-    s1 = json.loads((tmp_path / "whole" / "summary.json").read_text())
+    s1 = json.loads((whole / "summary.json").read_text())
     s2 = json.loads((tmp_path / "killed" / "summary.json").read_text())
     assert s1["migrations"] >= 1 and s2["migrations"] == s1["migrations"]
 
