@@ -118,6 +118,9 @@ TRIAXIAL = Section({
                           nonnegative, "ours"),
     "checkpoint_minutes": Param(5.0, "min", "wall time between checkpoints inside a stage (0: at every history row)",
                                 nonnegative, "ours: a killed run loses at most a few minutes"),
+    "checkpoints_kept": Param(0, "-", "checkpoints kept beside checkpoint.h5 when a later one replaces them (checkpoint.earlier-1.h5 "
+                              "the newest): a run can be taken up again from before an event noticed later", nonnegative,
+                              "ours: each is as large as checkpoint.h5 (130 MB for the breakable demo on 2 ranks)"),
 }, doc="The triaxial test's set-up and consolidation (fdem.experiments.triaxial).", validate=_check_triaxial)
 
 def _check_shear(sh: dict, cfg: dict) -> None:
@@ -477,6 +480,7 @@ class TriaxialTest:
             self.state = copy.deepcopy(s)
 
         return ckpt.Policy(path=out_dir / "checkpoint.h5", minutes=self.cfg["triaxial"]["checkpoint_minutes"],
+                           keep=int(self.cfg["triaxial"]["checkpoints_kept"]),
                            config_text=config_text, get_state=get_state, set_state=set_state)
 
     def run(self, out_dir, progress: bool | None = None, resume: bool = False, observers=(), start_from=None) -> dict:
@@ -537,6 +541,7 @@ def resume_text(cfg: dict) -> str:
     c = copy.deepcopy(cfg)
     c["run"].pop("threads", None)
     c["triaxial"].pop("checkpoint_minutes", None)
+    c["triaxial"].pop("checkpoints_kept", None)
     return config.dumps(c)
 
 

@@ -166,12 +166,30 @@ class Policy:
                <stem>.after-<stage>.h5 (a consolidated sample: several shearing runs start from it)
     config_text  the resolved configuration the run must be resumed with
     get_state / set_state  the experiment's own state (a JSON-able dict)
+    keep       the checkpoints that later ones replaced, kept as <stem>.earlier-1<suffix> (the
+               newest) ... <stem>.earlier-<keep><suffix> (0: none)
     """
     path: Path
     minutes: float
     config_text: str
     get_state: Callable[[], dict] = field(default=lambda: {})
     set_state: Callable[[dict], None] = field(default=lambda d: None)
+    keep: int = 0
+
+    def earlier_file(self, k: int) -> Path:
+        p = Path(self.path)
+        return p.with_name(f"{p.stem}.earlier-{k}{p.suffix}")
+
+    def keep_earlier(self) -> None:
+        """Before a checkpoint replaces the file: the earlier ones move down by one and the file
+        gets a second name (a hard link: it stays whole while the new one is written)."""
+        if self.keep <= 0 or not Path(self.path).exists():
+            return
+        for k in range(self.keep - 1, 0, -1):
+            if self.earlier_file(k).exists():
+                os.replace(self.earlier_file(k), self.earlier_file(k + 1))
+        self.earlier_file(1).unlink(missing_ok=True)
+        os.link(self.path, self.earlier_file(1))
 
     def stage_file(self, stage_name: str) -> Path:
         p = Path(self.path)

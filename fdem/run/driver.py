@@ -529,6 +529,8 @@ class Run:
         ckpt_path = checkpoints.path if checkpoints is not None else None
 
         def write(pos: dict, path) -> None:
+            if lead:
+                checkpoints.keep_earlier()  # the checkpoint it replaces, if the policy keeps some
             ckpt.write(path, self.solver.save(), state(pos), checkpoints.config_text, comm=comm)
             last_write[0] = wallclock.perf_counter()
 

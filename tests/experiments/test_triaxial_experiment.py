@@ -43,7 +43,7 @@ class Kill(Exception):
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("triaxial")
     out = {}
-    out["one"] = (base / "one", triaxial.TriaxialTest(load(1)).run(base / "one", progress=False))
+    out["one"] = (base / "one", triaxial.TriaxialTest(load(1, ["triaxial.checkpoints_kept=2"])).run(base / "one", progress=False))
     out["two"] = (base / "two", triaxial.TriaxialTest(load(2)).run(base / "two", progress=False))
 
     def kill_in_shear(run, row):  # an interruption in the middle of the shearing
@@ -149,6 +149,28 @@ def test_killed_and_resumed_run_writes_the_same_history_bit_for_bit(runs):
     (f1, _), (fr, _) = runs["one"], runs["resumed"]
     assert "\n" in runs["killed_partial"]  # it had written rows of its own before it was killed
     assert (fr / "history.csv").read_text() == (f1 / "history.csv").read_text()
+
+
+def test_earlier_checkpoints_are_kept_and_a_run_taken_up_from_one_ends_as_the_uninterrupted_run(runs, tmp_path):
+    """triaxial.checkpoints_kept = 2 (a checkpoint at every history row here): the two that the
+    last ones replaced are kept, the older further down the list; the run taken up again from the
+    newer (a copy of its folder with that file as its checkpoint) writes the history of the run
+    that never stopped."""
+    import h5py
+
+    f1, _ = runs["one"]
+    steps = []
+    for name in ("checkpoint.earlier-2.h5", "checkpoint.earlier-1.h5", "checkpoint.h5"):
+        with h5py.File(f1 / name, "r") as f:
+            steps.append(json.loads(f.attrs["state"])["rows"][-1]["steps"])
+    assert steps[0] < steps[1] < steps[2] and not (f1 / "checkpoint.earlier-3.h5").exists()
+    again = tmp_path / "again"
+    shutil.copytree(f1, again)
+    for name in ("history.csv", "summary.json"):
+        (again / name).unlink()
+    shutil.copyfile(f1 / "checkpoint.earlier-1.h5", again / "checkpoint.h5")
+    triaxial.TriaxialTest(load(1)).run(again, progress=False, resume=True)
+    assert (again / "history.csv").read_text() == (f1 / "history.csv").read_text()
 
 
 def test_one_and_two_threads_give_the_same_history(runs):
