@@ -130,6 +130,8 @@ void bind_contact(py::module_ m) {
             out["touching_platen"] = s.touching_platen; out["active"] = s.active; out["searches"] = s.searches;
             out["updates"] = s.updates; out["degenerate"] = s.degenerate; out["t_search"] = s.t_search;
             out["t_narrow"] = s.t_narrow; out["t_update"] = s.t_update; out["exact_tests"] = d.exact_tests();
+            out["entry_energy"] = s.entry_energy; out["entry_energy_max"] = s.entry_energy_max;
+            out["entries_touching"] = s.entries_touching;
             return out;
           });
 

@@ -120,10 +120,11 @@ class ContactModel(Term):
         st = self.driver.stats()
         te = self.energy()
         # an MPI rank's share, summed over the ranks (the platens' work is booked by rank 0)
-        stored, friction, work, pairs, touching = run.sum(np.array(
-            [te["stored"], te["friction"], te["work"], st["pairs"] + st["platen_pairs"], st["touching"] + st["touching_platen"]], dtype=float))
+        stored, friction, work, pairs, touching, entry = run.sum(np.array(
+            [te["stored"], te["friction"], te["work"], st["pairs"] + st["platen_pairs"], st["touching"] + st["touching_platen"],
+             st["entry_energy"]], dtype=float))
         return {"Ef_J": e["Ef"], "Es_contact_J": float(stored), "Ef_contact_J": float(friction), "W_platens_J": float(work),
-                "contact_pairs": int(pairs), "contact_touching": int(touching)}
+                "contact_pairs": int(pairs), "contact_touching": int(touching), "contact_entry_energy_J": float(entry)}
 
     def distribute(self, partition) -> "ContactModel":
         """Told the partition: this rank computes the couples with an element of its own

@@ -143,7 +143,7 @@ class NodeSets(Term):
         booked = None if part is None else part.owned_nodes | (part.shared_nodes & (part.rank == 0))
         x = run.solver.x
         vals = []
-        for name, f in self.reactions(run.solver, booked).items():
+        for f in self.reactions(run.solver, booked).values():
             vals.extend(f)
         for s in self.sets:
             mine = s.nodes if booked is None else s.nodes[booked[s.nodes]]

@@ -335,7 +335,7 @@ def test_fdem_contact_crushes_a_breakable_sphere_between_platens_with_energy_bal
           f"{last['platen_bottom_force_z_N']:.0f} N, W = {last['W_J']:.3e} J (platens {last['W_platens_J']:.3e}), "
           f"E_s contact {last['Es_contact_J']:.3e} J, residual max {summary['energy_residual_max']:.1e}")
     assert summary["command"] == "contact"
-    for key in ("Es_contact_J", "Ef_contact_J", "W_platens_J", "contact_pairs", "contact_touching",
+    for key in ("Es_contact_J", "Ef_contact_J", "W_platens_J", "contact_pairs", "contact_touching", "contact_entry_energy_J",
                 "platen_top_force_z_N", "platen_top_disp_z_m", "platen_bottom_normal_force_N"):
         assert key in rows[0]
     assert last["platen_top_disp_z_m"] == pytest.approx(-2.0 * last["time_s"], rel=1e-9)

@@ -606,3 +606,53 @@ TEST(ContactDriver, ElementBoundsRejectOnlyPairsWithoutContact) {
   EXPECT_EQ(d.stats.touching, touching);
   EXPECT_NEAR(d.penalty_energy(), energy, 1e-12 * energy);
 }
+
+// The entry check (Stats::entry_energy): a couple that a search lists enters apart, thanks to
+// the buffer, so its first penalty energy is zero; one that overlapped while it was excluded
+// brings that overlap in at once. Two tets joined by a CIE overlap through their common face
+// (excluded while the CIE is intact); when the CIE goes, the couple enters with exactly the
+// penalty energy of that overlap. A third tet driven into them from afar through several
+// searches enters apart and adds nothing.
+TEST(ContactDriver, EntryEnergyMeasuresOverlapsBroughtInAtOnce) {
+  Cloud cl;
+  Eigen::Vector3d p[4] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0.3, 0.3, 1.0}};
+  Eigen::Vector3d q[4] = {{0, 0, 0}, {0, 1, 0}, {1, 0, 0}, {0.3, 0.3, -1.0}};
+  for (auto& y : q) y[2] += 0.02;  // q pushed 0.02 into p through the common face
+  const std::int32_t vp[4] = {0, 1, 2, 3}, vq[4] = {0, 2, 1, 4};
+  cl.add_tet(p, vp, 0, 0b0111);
+  cl.add_tet(q, vq, 0, 0b0111);
+  cl.cie = {0, 1};
+  Eigen::Vector3d c[4] = {{0.2, 0.2, 1.3}, {1.2, 0.2, 1.3}, {0.2, 1.2, 1.3}, {0.2, 0.2, 2.3}};
+  const std::int32_t vc[4] = {5, 6, 7, 8};
+  cl.add_tet(c, vc, 1, 0b1111);
+  const double buffer = 0.1;
+  Driver d = cl.driver(1e6, buffer);
+  std::vector<double> v(cl.x.size(), 0.0);
+  std::vector<std::uint8_t> removed = {0};
+  d.update(cl.x.data(), v.data(), 1e-3, 0.0, removed.data(), 1);
+  d.update(cl.x.data(), v.data(), 1e-3, 0.0, removed.data(), 1);
+  EXPECT_EQ(d.stats.touching, 0u);  // the intact CIE excludes the overlapping pair
+  EXPECT_EQ(d.stats.entry_energy, 0.0);
+  removed[0] = 1;
+  d.update(cl.x.data(), v.data(), 1e-3, 0.0, removed.data(), 1);
+  const double U = d.penalty_energy();
+  EXPECT_GT(U, 0.0);
+  EXPECT_EQ(d.stats.touching, 1u);
+  EXPECT_EQ(d.stats.entries_touching, 1u);
+  EXPECT_EQ(d.stats.entry_energy, U);  // all of it came in with the couple
+  EXPECT_EQ(d.stats.entry_energy_max, U);
+  // the third tet comes down onto p in steps of 0.2 buffer, through several searches
+  const std::size_t searches = d.stats.searches;
+  for (int s = 0; s < 40; ++s) {
+    for (int k = 0; k < 4; ++k) cl.x[3 * (8 + k) + 2] -= 0.2 * buffer * 0.5;
+    d.update(cl.x.data(), v.data(), 1e-3, 0.0, removed.data(), 1);
+  }
+  std::printf("[ measured ] entry energy %.3e J (the CIE's overlap, penalty %.3e J); %zu searches while the third tet "
+              "came in, couples touching %zu, penalty energy now %.3e J\n", d.stats.entry_energy, U,
+              d.stats.searches - searches, d.stats.touching, d.penalty_energy());
+  EXPECT_GE(d.stats.searches - searches, 3u);
+  EXPECT_EQ(d.stats.touching, 2u);  // it touches p now
+  EXPECT_GT(d.penalty_energy(), U);
+  EXPECT_EQ(d.stats.entry_energy, U);  // and brought no overlap in
+  EXPECT_EQ(d.stats.entries_touching, 1u);
+}

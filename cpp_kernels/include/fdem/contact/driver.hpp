@@ -73,6 +73,12 @@ struct Stats {
   std::size_t searches = 0;         ///< candidate searches since set-up
   std::size_t updates = 0;          ///< updates since set-up
   std::size_t degenerate = 0;       ///< degenerate tet-tet evaluations (flat element; forces zero), cumulative
+  // Entry check: a couple listed by a search enters apart (the buffer), so its first penalty
+  // energy is zero unless it overlapped unseen (excluded until a CIE went, or missed). That
+  // energy appears without work in E_s: these sums measure it (cumulative, booked couples).
+  double entry_energy = 0.0;        ///< sum of the penalty energies of newly listed couples at their first step [J]
+  double entry_energy_max = 0.0;    ///< the largest of them [J]
+  std::size_t entries_touching = 0;  ///< newly listed couples already in contact at their first step
   double t_search = 0.0;            ///< wall time in the search (rebuild test + rebuilds) [s]
   double t_narrow = 0.0;            ///< wall time in the narrow phase + friction [s]
   double t_update = 0.0;            ///< wall time of the updates [s]
@@ -320,6 +326,7 @@ class Driver : public core::ForceTerm {
       P.has_prev = true;
     }
     const std::ptrdiff_t nq = static_cast<std::ptrdiff_t>(q_energy_.size());
+    if (search && stats.searches > 1) book_entries();  // the first search lists the couples of the initial state
     e_friction_ += booked_sum(q_diss_.data(), nq);
     e_penalty_ = booked_sum(q_energy_.data(), nq);
     e_spring_ = booked_sum(q_spring_.data(), nq);
@@ -961,6 +968,17 @@ class Driver : public core::ForceTerm {
       if (all) return true;
     }
     return false;
+  }
+
+  // The couples new in this search's list (no match in the old one) that touch at once: their
+  // penalty energy is the overlap they brought (Stats::entry_energy). In pair order: deterministic.
+  void book_entries() {
+    for (std::size_t q = 0; q < pairs_.size(); ++q)
+      if (match_[q] < 0 && q_touch_[q] && booked(q)) {
+        stats.entry_energy += q_energy_[q];
+        stats.entry_energy_max = std::max(stats.entry_energy_max, q_energy_[q]);
+        ++stats.entries_touching;
+      }
   }
 
   void narrow_phase(const double* x, const double* v, double dt) {
