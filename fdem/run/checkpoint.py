@@ -25,7 +25,9 @@ import numpy as np
 
 from fdem.errors import ConfigError
 
-FORMAT = "fdem-checkpoint-1"
+# The layout of the C++ archives: raised whenever a term's save/load changes (2: the contact's
+# entry-check statistics), so that an older checkpoint is refused by name instead of misread.
+FORMAT = "fdem-checkpoint-2"
 
 
 def config_digest(config_text: str) -> str:
@@ -144,8 +146,12 @@ def read(path, rank: int | None = None) -> Checkpoint:
         raise ConfigError(f"checkpoint {path} not found (nothing to resume)")
     try:
         with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != FORMAT:
-                raise ConfigError(f"checkpoint {path}: not an fdem checkpoint (format {f.attrs.get('format')!r})")
+            fmt = f.attrs.get("format")
+            if fmt != FORMAT:
+                if isinstance(fmt, str) and fmt.startswith("fdem-checkpoint-"):
+                    raise ConfigError(f"checkpoint {path} has the layout {fmt!r} of another fdem version; this one reads "
+                                      f"{FORMAT!r}: resume it with the version that wrote it, or start the run again")
+                raise ConfigError(f"checkpoint {path}: not an fdem checkpoint (format {fmt!r})")
             n = int(f.attrs.get("ranks", 1))
             ranks = [bytes(np.asarray(f[archive_name(r)], dtype=np.uint8).tobytes()) if rank is None or r == rank else None
                      for r in range(n)]

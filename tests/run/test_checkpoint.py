@@ -60,3 +60,20 @@ def test_differing_keys_counts_a_parameter_added_since_at_its_default_as_the_sam
     assert differing_keys(old, new_default, defaults=defaults) == []
     assert differing_keys(old, new_changed, defaults=defaults) == ["a.z", "b.y"]
     assert differing_keys(old, new_changed, ignore={("b",)}, defaults=defaults) == ["a.z"]
+
+
+def test_a_checkpoint_of_another_layout_is_refused_by_name(tmp_path):
+    from fdem.errors import ConfigError
+    from fdem.run import checkpoint
+
+    path = checkpoint.write(tmp_path / "checkpoint.h5", b"\x00" * 16, {"step": 1}, "x = 1\n")
+    assert checkpoint.read(path).state == {"step": 1}
+    import h5py
+    with h5py.File(path, "r+") as f:
+        f.attrs["format"] = "fdem-checkpoint-1"
+    with pytest.raises(ConfigError, match="layout 'fdem-checkpoint-1' of another fdem version; this one reads 'fdem-checkpoint-2'"):
+        checkpoint.read(path)
+    with h5py.File(path, "r+") as f:
+        f.attrs["format"] = "something else"
+    with pytest.raises(ConfigError, match="not an fdem checkpoint"):
+        checkpoint.read(path)
