@@ -349,7 +349,7 @@ TEST(CohesiveElement, CompressionDoesNotDamageAndFailedFacesUnderCompressionCarr
   for (int k = 0; k < 3 * s.nfn; ++k) EXPECT_EQ(s.e.point_force[k], 0.0);
 }
 
-TEST(CohesiveElement, SoftenedOnceTheMeanDamageReachesTheThreshold) {
+TEST(CohesiveElement, SoftenedOnceThePointDamageReachesTheThreshold) {
   // Mode I: D = delta_f (delta - delta_0) / (delta (delta_f - delta_0)) reaches the threshold Ds
   // at delta = delta_f delta_0 / (delta_f - Ds (delta_f - delta_0)); the flag tells the contact
   // that the CIE no longer holds its neighbours together.
@@ -371,6 +371,29 @@ TEST(CohesiveElement, SoftenedOnceTheMeanDamageReachesTheThreshold) {
     EXPECT_EQ(c.e.softened[0], 1) << "D = " << c.e.state[0].D;
     EXPECT_FALSE(c.e.broken[0]);
   }
+}
+
+TEST(CohesiveElement, AHingeIsSoftenedByItsMostDamagedPoint) {
+  // Side B turned about node 0 (P1: its points are at the nodes): node 0 stays closed, nodes 1
+  // and 2 open by 1.5 x the separation where D = 0.9. The mean damage stays below 0.9 (node 0 is
+  // virgin), but the faces hinge about node 0: softened, so that the contact stops taking the
+  // cells around its vertices as held together (contact/topology.hpp rule 3).
+  const coh::Params p = material();
+  const double Ds = cohesive::Elements::kSoftened;
+  const double d0 = p.ft / p.kn, df = 2 * p.GIc / p.ft, dh = df * d0 / (df - Ds * (df - d0));
+  OneCIE c(3, p);
+  for (int k = 1; k <= 100; ++k) {
+    std::vector<double> x = c.X;
+    for (int node = 1; node < 3; ++node)
+      for (int i = 0; i < 3; ++i) x[3 * (3 + node) + i] += 1.5 * dh * k / 100 * c.n[i];
+    c.e.update(x.data(), 0.0);
+  }
+  const double mean = (c.e.state[0].D + c.e.state[1].D + c.e.state[2].D) / 3;
+  EXPECT_EQ(c.e.state[0].D, 0.0);
+  EXPECT_GT(std::min(c.e.state[1].D, c.e.state[2].D), Ds);
+  EXPECT_LT(mean, Ds);
+  EXPECT_EQ(c.e.softened[0], 1) << "mean D = " << mean;
+  EXPECT_FALSE(c.e.broken[0]);
 }
 
 TEST(CohesiveElement, BadInputIsRefusedNamingTheProblem) {

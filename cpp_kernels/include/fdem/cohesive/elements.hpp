@@ -137,11 +137,12 @@ struct Elements : core::ForceTerm {
   std::vector<cohesive::State> state;   // [cie][k]
   std::vector<std::uint8_t> broken;     // [cie] 1 = removed (full failure, every point D = 1)
   std::vector<std::uint8_t> free_face;  // [cie][side] 1 = the face is free contact surface
-  // [cie] 1 = softened: the mean damage of its points reached kSoftened (or it is removed). A
+  // [cie] 1 = softened: the damage of one of its points reached kSoftened (or it is removed). A
   // softened CIE no longer holds its cells' neighbours together for the contact exclusion
-  // (contact/topology.hpp rule 3): 90 % of its stiffness is gone, so the cells around its
-  // vertices can move into each other and must see each other's contact from then on. Final.
-  // Why 0.9: docs/cohesive-elements.md#removal-rule.
+  // (contact/topology.hpp rule 3): at that point 90 % of its stiffness is gone and the faces
+  // hinge about their sounder points, so the cells around its vertices can move into each other
+  // and must see each other's contact from then on. Final. The largest point damage, not the
+  // mean: a CIE with points at D = (1, 1, 0.6) is a hinge. Why: docs/cohesive-elements.md#removal-rule.
   std::vector<std::uint8_t> softened;
   static constexpr double kSoftened = 0.9;
   std::vector<double> break_time;       // [cie] time of removal [s], -1 while in place
@@ -523,7 +524,7 @@ struct Elements : core::ForceTerm {
     double* fB = &point_force[static_cast<std::size_t>(3 * c * NFN)];
     const double* w = &weight[static_cast<std::size_t>(c * NFN)];
     cohesive::State* st = &state[static_cast<std::size_t>(c * NFN)];
-    double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0, dsum = 0.0;
+    double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0, dmax = 0.0;
     bool remove = true;
     Eigen::Vector3d n, s1, s2;
     if constexpr (NFN == 3)
@@ -540,15 +541,15 @@ struct Elements : core::ForceTerm {
       e_frac += w[k] * r.d_fracture;
       e_fric += w[k] * r.d_friction;
       remove = remove && r.failed;
-      dsum += r.D;
+      dmax = std::max(dmax, r.D);
     }
-    finish_cie(c, t, remove, e_psi, e_frac, e_fric, dsum);
+    finish_cie(c, t, remove, e_psi, e_frac, e_fric, dmax);
     return true;
   }
 
   // Removal and energy book-keeping of CIE c after its points' update.
-  void finish_cie(std::ptrdiff_t c, double t, bool remove, double e_psi, double e_frac, double e_fric, double dsum = 0.0) {
-    if (dsum >= kSoftened * nfn || remove) softened[c] = 1;
+  void finish_cie(std::ptrdiff_t c, double t, bool remove, double e_psi, double e_frac, double e_fric, double dmax = 0.0) {
+    if (dmax >= kSoftened || remove) softened[c] = 1;
     if (remove) {  // full failure: the faces join the contact surface
       broken[c] = 1;
       free_face[2 * c] = free_face[2 * c + 1] = 1;
@@ -715,7 +716,7 @@ struct Elements : core::ForceTerm {
         cohesive::State* st = &state[static_cast<std::size_t>(c * NFN)];
         const double* w = &weight[static_cast<std::size_t>(c * NFN)];
         double* fB = &point_force[static_cast<std::size_t>(3 * c * NFN)];
-        double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0, dsum = 0.0;
+        double e_psi = 0.0, e_frac = 0.0, e_fric = 0.0, dmax = 0.0;
         bool remove = true;
         for (int k = 0; k < NFN; ++k) {
           if ((fast_bits[k] >> b) & 1) {  // history and force written in stage 3
@@ -729,10 +730,10 @@ struct Elements : core::ForceTerm {
             e_frac += w[k] * r.d_fracture;
             e_fric += w[k] * r.d_friction;
             remove = remove && r.failed;
-            dsum += r.D;  // fast-path points are virgin (D = 0)
+            dmax = std::max(dmax, r.D);  // fast-path points are virgin (D = 0)
           }
         }
-        finish_cie(c, t, remove, e_psi, e_frac, e_fric, dsum);
+        finish_cie(c, t, remove, e_psi, e_frac, e_fric, dmax);
       }
     }
     return bad == std::numeric_limits<std::ptrdiff_t>::max() ? -1 : bad;
