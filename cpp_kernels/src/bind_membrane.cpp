@@ -169,6 +169,17 @@ void bind_membrane(py::module_ m) {
       .def("penalty_energy", &membrane::ParticleContact::penalty_energy)
       .def("spring_energy", &membrane::ParticleContact::spring_energy)
       .def("friction_dissipation", &membrane::ParticleContact::friction_dissipation)
+      .def("couple_dissipation", [](const membrane::ParticleContact& c) {
+            const std::vector<double>& d = c.couple_dissipation();
+            py::array_t<double> diss(py::ssize_t(d.size()));
+            py::array_t<std::int32_t> kind(py::ssize_t(d.size())), nodes({py::ssize_t(d.size()), py::ssize_t(4)});
+            for (std::size_t q = 0; q < d.size(); ++q) {
+              diss.mutable_data()[q] = d[q];
+              kind.mutable_data()[q] = c.couple_kind(q);
+              for (int k = 0; k < 4; ++k) nodes.mutable_data()[4 * q + k] = c.couple_nodes()[4 * q + k];
+            }
+            return py::make_tuple(diss, kind, nodes);
+          }, "per couple at the last compute (diagnostics): friction dissipation [J], kind (0 node-on-membrane, 1 membrane-on-particle, 2 edge-edge), node ids (n, 4)")
       .def("surface_work", &membrane::ParticleContact::surface_work)
       .def_property_readonly("touching", &membrane::ParticleContact::touching, "couples in contact at the last compute")
       .def_property_readonly("node_area", [](const membrane::ParticleContact& c) { return py::array_t<double>(py::cast(c.node_area())); })

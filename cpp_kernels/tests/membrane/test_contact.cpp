@@ -553,3 +553,44 @@ TEST(MembraneContact, TimeStepBoundCoversTheContactFrequency) {
     EXPECT_GT(bound, w2);
   }
 }
+
+TEST(MembraneContact, FrictionOnAFoldedTriangleDissipatesWhatItsForcesDo) {
+  // A membrane triangle folded nearly flat onto a line (a slack membrane does that), a tet apex
+  // pressed into its skin, every node at its own constant velocity: the booked dissipation plus
+  // the spring energy equals the work the friction forces took from the nodes, -sum f.v dt
+  // summed over the steps (f = forces with friction less those without), to the scheme's
+  // first-order term, and it stays below mu N times the largest possible slip. The moment
+  // compensation over the triangle's nearly collinear nodes has an ill-conditioned J; with its
+  // plain inverse a spurious spin about the line made the friction take 1.2e-2 J here (5x
+  // that bound, 300x what it takes now).
+  Scene s;
+  const std::int32_t m0 = s.add(Vec3(0.0, 0.0, 0.0)), m1 = s.add(Vec3(0.02, 0.0, 0.0)), m2 = s.add(Vec3(0.01, 2e-6, 0.0));
+  s.mtri = {m0, m1, m2};
+  const double skin = 2e-3, K = 1e9, mu = 0.5;
+  const Vec3 apex(0.01, 1e-6, -1.2e-3);
+  tet(s, apex, apex + Vec3(-0.006, -0.005, -0.012), apex + Vec3(0.007, -0.004, -0.012), apex + Vec3(0.0, 0.007, -0.012));
+  auto with = make(s, params(K, skin, mu)), without = make(s, params(K, skin, 0.0));
+  std::vector<double> x = s.X, v(x.size(), 0.0);
+  std::mt19937_64 g(4);
+  std::normal_distribution<double> nd(0.0, 0.05);
+  for (double& w : v) w = nd(g);
+  double vmax = 0.0;
+  for (std::size_t k = 0; k < v.size(); k += 3) vmax = std::max(vmax, Vec3(v[k], v[k + 1], v[k + 2]).norm());
+  const double dt = 1e-6;
+  double work = 0.0, bound = 0.0;
+  for (int step = 0; step < 200; ++step) {
+    const std::vector<double> f = compute(with, x, &v, dt), f0 = compute(without, x, &v, dt);
+    double normal = 0.0;  // the normal force on the particle's nodes
+    for (std::ptrdiff_t n = 3; n < s.n(); ++n) normal += Vec3(f0[3 * n], f0[3 * n + 1], f0[3 * n + 2]).norm();
+    bound += mu * normal * 2.5 * vmax * dt;  // mu N times a relative slip of at most 2.5 max |v| dt
+    for (std::size_t k = 0; k < x.size(); ++k) work -= (f[k] - f0[k]) * v[k] * dt;
+    for (std::size_t k = 0; k < x.size(); ++k) x[k] += dt * v[k];
+  }
+  const double booked = with.friction_dissipation() + with.spring_energy();
+  std::printf("[ measured ] folded triangle (J eigenvalue ratio ~1e-8): booked friction energy %.4e J, work of the friction forces %.4e J, "
+              "at most mu N x slip %.4e J; %zu couples touching\n", booked, work, bound, with.touching());
+  EXPECT_GT(with.touching(), 0u);
+  EXPECT_GT(work, 0.0);
+  EXPECT_LT(work, bound);
+  EXPECT_NEAR(booked, work, 1e-2 * work);  // the return map's first-order term in the stick phase
+}

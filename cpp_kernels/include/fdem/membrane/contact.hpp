@@ -94,6 +94,7 @@
 //   stats().degenerate and exert no force).
 #pragma once
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
 #include <algorithm>
@@ -255,6 +256,8 @@ class ParticleContact : public core::ForceTerm {
  public:
   /// The parallel-edge mollifier threshold factor of Li et al. 2020 (Sect. 4.3).
   static constexpr double kParallelMollifier = 1e-3;
+  /// Friction's moment compensation: eigenvalues of J below this x its largest are dropped (pseudo-inverse).
+  static constexpr double kCompensationCut = 1e-6;
 
   /// The membrane: triangles mtri [n_mtri][3] (outward: (x1 - x0) x (x2 - x0) points away from
   /// the sample) into a layout of n_nodes nodes with reference positions X [n_nodes][3].
@@ -512,6 +515,10 @@ class ParticleContact : public core::ForceTerm {
   double penalty_energy() const { return e_penalty_; }        ///< sum of U_c at the last compute [J]
   double spring_energy() const { return e_spring_; }          ///< friction springs at the last compute [J]
   double friction_dissipation() const { return e_friction_; } ///< cumulative since set-up [J]
+  /// Per couple at the last compute (diagnostics): its friction dissipation [J], its kind and its 4 node ids.
+  const std::vector<double>& couple_dissipation() const { return q_diss_; }
+  int couple_kind(std::size_t q) const { return static_cast<int>(couples_[q].kind); }
+  const std::vector<std::int32_t>& couple_nodes() const { return slot_node_; }
   double surface_work() const { return surface_work_; }       ///< energy of particle-surface changes since begin() [J]
   const ContactStats& stats() const { return stats_; }
   const ContactParams& params() const { return params_; }
@@ -1141,9 +1148,21 @@ class ParticleContact : public core::ForceTerm {
         J += rho.squaredNorm() * Eigen::Matrix3d::Identity() - rho * rho.transpose();
         L += rho.cross(vc[k]);
       }
-      bool invertible = false;
-      Eigen::Matrix3d Ji;
-      J.computeInverseWithCheck(Ji, invertible, 1e-30 * std::max(1e-300, J.trace() * J.trace() * J.trace()));
+      // Pseudo-inverse of J, directions with an eigenvalue below kCompensationCut x the largest
+      // dropped: a slack membrane folds its triangles flat, and with their nodes nearly on a line
+      // the rotation about that line is undetermined; its noise in omega made slips, and booked
+      // dissipation, that the nodes' forces did not match (docs/membrane.md, "Friction"). With J+
+      // the power identity below holds in every case; only that direction's moment is left out.
+      Eigen::Matrix3d Ji = Eigen::Matrix3d::Zero();
+      {
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+        es.computeDirect(J);
+        const Vec3 ev = es.eigenvalues();
+        const double cut = kCompensationCut * ev.maxCoeff();
+        for (int k = 0; k < 3; ++k)
+          if (ev[k] > cut) Ji += (1.0 / ev[k]) * es.eigenvectors().col(k) * es.eigenvectors().col(k).transpose();
+      }
+      const bool invertible = !Ji.isZero(0.0);
       Vec3 v1 = Vec3::Zero(), v2 = Vec3::Zero();
       for (int k = 0; k < g.n1; ++k) v1 += g.alpha[k] * pos(v, nd[k]);
       for (int k = g.n1; k < 4; ++k) v2 += g.beta[k - g.n1] * pos(v, nd[k]);
