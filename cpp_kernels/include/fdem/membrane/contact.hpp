@@ -51,7 +51,8 @@
 //   N = K A_c m_c (d^ - d), normal n, the relative displacement of the step at the couple's
 //   closest points). The friction force F acts at x1 on side 1 (+alpha_k F) and at x2 on side 2
 //   (-beta_k F); x1 - x2 = r = d n makes a moment r x F, which the zero-resultant field
-//   g_i = lambda x rho_i, lambda = J^-1 (-r x F), cancels over the couple's "compensating" nodes
+//   g_i = lambda x rho_i, lambda = J^+ (-r x F) (J^+: J's inverse on its well-determined
+//   directions, kCompensationCut), cancels over the couple's "compensating" nodes
 //   (the triangle of a vertex-triangle couple, the 4 nodes of an edge-edge couple; rho_i from
 //   their centroid, J = sum (|rho|^2 I - rho rho^T)): the force system is statically that of F at
 //   x1 on both bodies, so angular momentum is conserved too. Its power F.(v1 - v2 - w x r), w =
