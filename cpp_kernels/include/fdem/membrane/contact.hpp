@@ -56,7 +56,7 @@
 //   (the triangle of a vertex-triangle couple, the 4 nodes of an edge-edge couple; rho_i from
 //   their centroid, J = sum (|rho|^2 I - rho rho^T)): the force system is statically that of F at
 //   x1 on both bodies, so angular momentum is conserved too. Its power F.(v1 - v2 - w x r), w =
-//   J^-1 sum rho_i x v_i the nodes' mean angular velocity, is exactly the friction step's, so du
+//   J^+ sum rho_i x v_i the nodes' mean angular velocity, is exactly the friction step's, so du
 //   includes -dt w x r and the dissipation of friction.hpp stays exact.
 //
 // Search: the membrane primitives' boxes, inflated by (d^ + buffer)/2, are binned in a uniform
