@@ -164,7 +164,7 @@ def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: i
 
 
 # Kuhn's split of the unit cube into 6 tets around the diagonal 0-7 (corner c = x + 2y + 4z).
-_KUHN = np.array([[0, 1, 3, 7], [0, 3, 2, 7], [0, 2, 6, 7], [0, 6, 4, 7], [0, 4, 5, 7], [0, 5, 1, 7]])
+KUHN_TETS = np.array([[0, 1, 3, 7], [0, 3, 2, 7], [0, 2, 6, 7], [0, 6, 4, 7], [0, 4, 5, 7], [0, 5, 1, 7]])
 
 
 def loose_cubes(n_cubes: int, side: float = 0.01, seed: int = 3):
@@ -187,7 +187,7 @@ def loose_cubes(n_cubes: int, side: float = 0.01, seed: int = 3):
                       [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
         centre = pitch * (np.array([i, j, l], dtype=float) + 0.5)
         pts.append(centre + side * corner @ R.T)
-        cells.append(_KUHN + 8 * k)
+        cells.append(KUHN_TETS + 8 * k)
         part.append(np.full(6, k))
     lo = np.zeros(3)
     hi = pitch * np.array([nx, ny, nz + 2], dtype=float)

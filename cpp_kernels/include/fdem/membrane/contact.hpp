@@ -1154,8 +1154,13 @@ class ParticleContact : public core::ForceTerm {
       // the rotation about that line is undetermined; its noise in omega made slips, and booked
       // dissipation, that the nodes' forces did not match (docs/membrane.md, "Friction"). With J+
       // the power identity below holds in every case; only that direction's moment is left out.
+      // det J >= cut tr(J)^3 implies lambda_min >= cut lambda_max (det <= lambda_min tr^2): then
+      // J+ is the inverse, in closed form; the eigen-decomposition only for the rare flat ones.
       Eigen::Matrix3d Ji = Eigen::Matrix3d::Zero();
-      {
+      const double tr = J.trace();
+      if (J.determinant() >= kCompensationCut * tr * tr * tr && tr > 0.0) {
+        Ji = J.inverse();
+      } else {
         Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
         es.computeDirect(J);
         const Vec3 ev = es.eigenvalues();
