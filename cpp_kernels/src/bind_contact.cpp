@@ -123,6 +123,7 @@ void bind_contact(py::module_ m) {
             out["displacement"] = copy3(p.u); out["force"] = copy3(p.force); out["normal_force"] = p.normal_force; out["work"] = p.work;
             return out;
           }, "state of platen k at the last update: force = force of the platen on the particles [N]")
+      .def("request_search", &contact::Driver::request_search, "search at the next update whatever moved (benchmarks)")
       .def("stats", [](const contact::Driver& d) {
             const contact::Stats& s = d.stats;
             py::dict out;

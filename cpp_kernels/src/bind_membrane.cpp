@@ -187,6 +187,7 @@ void bind_membrane(py::module_ m) {
       .def_property_readonly("particle_nodes", [](const membrane::ParticleContact& c) { return py::array_t<std::int32_t>(py::cast(c.particle_nodes())); })
       .def_property_readonly("penalty", [](const membrane::ParticleContact& c) { return c.params().penalty; })
       .def_property_readonly("skin", [](const membrane::ParticleContact& c) { return c.params().skin; })
+      .def("request_search", &membrane::ParticleContact::request_search, "search at the next update whatever moved (benchmarks)")
       .def("stats", [](const membrane::ParticleContact& c) {
             const membrane::ContactStats& s = c.stats();
             py::dict out;
@@ -195,7 +196,7 @@ void bind_membrane(py::module_ m) {
               out[py::str(std::string("couples_") + kinds[k])] = s.couples[k];
               out[py::str(std::string("touching_") + kinds[k])] = s.touching[k];
             }
-            out["searches"] = s.searches; out["computes"] = s.computes; out["degenerate"] = s.degenerate; out["crossed"] = s.crossed;
+            out["searches"] = s.searches; out["computes"] = s.computes; out["evaluated"] = s.evaluated; out["degenerate"] = s.degenerate; out["crossed"] = s.crossed;
             out["surface_changes"] = s.surface_changes; out["min_distance"] = s.min_distance;
             out["particle_nodes"] = s.particle_nodes; out["particle_triangles"] = s.particle_triangles; out["feature_edges"] = s.feature_edges;
             out["membrane_nodes"] = s.membrane_nodes; out["membrane_triangles"] = s.membrane_triangles; out["membrane_edges"] = s.membrane_edges;

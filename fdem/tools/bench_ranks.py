@@ -4,7 +4,9 @@ docs/parallel.md. A benchmark, not a test: it measures, it asserts nothing.
 
 The test is set up as `fdem triaxial` sets it up (its config, --set items), then advanced
 --steps steps from the installation (the pressure ramping up on the membrane, the contacts of the
-packing all present); each rank reports its wall time in the advance, the split of it (bulk and
+packing all present), or with --checkpoint from the state of a run's checkpoint (written by that
+many ranks: a consolidated or sheared sample, where the membrane presses and fracture faces
+touch; the stage's controls are not run, the step's cost is the same); each rank reports its wall time in the advance, the split of it (bulk and
 node update, each term), its cells, CIEs, contact couples and ghost nodes, then the time of a
 migration of every particle to the next rank (docs/parallel.md, "Migration") and of the step
 after it. Rank 0 prints one JSON object.
@@ -18,18 +20,27 @@ import time as wallclock
 import numpy as np
 
 
-def measure(cfg: dict, steps: int, comm) -> dict | None:
-    """The per-rank costs of `steps` steps of the triaxial test of cfg on the ranks of comm;
-    the summary on rank 0, None on the others."""
+def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, search: bool = False) -> dict | None:
+    """The per-rank costs of `steps` steps of the triaxial test of cfg on the ranks of comm,
+    from the installation or from the state in `checkpoint` (a path); the summary on rank 0,
+    None on the others."""
     from fdem.experiments.triaxial import TriaxialTest
+    from fdem.run import checkpoint as ckpt
 
     t0 = wallclock.perf_counter()
     test = TriaxialTest(cfg, log=lambda *a: None, comm=comm)
     setup = wallclock.perf_counter() - t0
     run = test.engine
     solver = run.solver
-    solver.advance(10)  # the first search and the caches
+    if checkpoint is not None:
+        ckpt.read(checkpoint, rank=comm.Get_rank()).restore(run)
+        if search:  # fresh lists, as an uninterrupted run has them after its next searches
+            run.contact.driver.request_search()
+            test.mcontact.kernel.request_search()
+    solver.advance(warmup)  # the first search and the caches (after a restore: until both contacts searched again)
     before = dict(solver.term_seconds)
+    st0 = run.contact.driver.stats()
+    ms0 = test.mcontact.kernel.stats()["searches"]
     comm.Barrier()
     t1 = wallclock.perf_counter()
     solver.advance(steps)
@@ -41,7 +52,11 @@ def measure(cfg: dict, steps: int, comm) -> dict | None:
     mine = {"rank": comm.Get_rank(), "wall_s": wall, "per_step_s": wall / steps, "terms_s": terms,
             "bulk_and_update_s": wall - sum(terms.values()), "cells": cells,
             "cies": int(run.cohesive.n_cie) if run.cohesive is not None else 0,
-            "contact_pairs": int(st["pairs"] + st["platen_pairs"]), "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
+            "contact_pairs": int(st["pairs"] + st["platen_pairs"]), "contact_touching": int(st["touching"]),
+            "exact_tests_per_step": (st["exact_tests"] - st0["exact_tests"]) / steps,
+            "contact_search_s": st["t_search"] - st0["t_search"], "contact_narrow_s": st["t_narrow"] - st0["t_narrow"],
+            "contact_searches": st["searches"] - st0["searches"], "membrane_contact_searches": test.mcontact.kernel.stats()["searches"] - ms0,
+            "membrane_contact": {k: v for k, v in test.mcontact.kernel.stats().items() if k.startswith(("couples", "touching"))}, "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
             "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles)}
     # a migration of every particle to the next rank (the worst case; one process: the searches
     # it makes) and the step after it, which searches
@@ -59,7 +74,7 @@ def measure(cfg: dict, steps: int, comm) -> dict | None:
     if comm.Get_rank() != 0:
         return None
     slowest = max(r["wall_s"] for r in ranks)
-    return {"ranks": comm.Get_size(), "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
+    return {"ranks": comm.Get_size(), "checkpoint": None if checkpoint is None else str(checkpoint), "time_s": solver.time, "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
             "n_cells": run.model.n_cells, "n_particles": int(run.particles.n_particles),
             "steps_per_s": steps / slowest, "per_rank": ranks}
 
@@ -69,7 +84,13 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("config", nargs="?", default=None, help="TOML configuration of the triaxial test")
     p.add_argument("--sample", required=True, help="the sample folder")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a configuration value")
-    p.add_argument("--steps", type=int, default=500, help="steps measured (after 10 warm-up steps)")
+    p.add_argument("--steps", type=int, default=500, help="steps measured (after the warm-up steps)")
+    p.add_argument("--search", action="store_true", help="with --checkpoint: both contacts search at the first step (a "
+                   "checkpoint of fdem-checkpoint-2 carries no distance bounds: without a search every couple is computed)")
+    p.add_argument("--warmup", type=int, default=10, help="steps before the measured ones (from a checkpoint: enough for both "
+                   "contacts to search again, whose per-couple distance bounds a restore does not carry)")
+    p.add_argument("--checkpoint", default=None, help="start from the state of this checkpoint of a run of the same test "
+                   "(written on as many ranks), instead of the installation")
     p.set_defaults(func=_command, mpi=True)
 
 
@@ -84,7 +105,7 @@ def _command(args) -> int:
     with abort_on_error(comm):
         sets = list(args.set) + [f'triaxial.sample="{args.sample}"']
         cfg = config.load(SCHEMA, args.config, sets, None)
-        res = measure(cfg, args.steps, comm)
+        res = measure(cfg, args.steps, comm, args.checkpoint, args.warmup, args.search)
     if res is not None:
         print(json.dumps(res))
     return 0

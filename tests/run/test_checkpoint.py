@@ -29,8 +29,10 @@ def test_a_restored_run_continues_bitwise_identically(synced):
     if synced:
         a.solver.energies()  # the terms computed at x_n, as when a history row was written
     state = a.solver.save()
+    tests0 = a.contact.driver.stats()["exact_tests"]
     a.solver.advance(700)
     ref_x, ref_e = np.array(a.solver.x), a.solver.energies()
+    tests_a = a.contact.driver.stats()["exact_tests"] - tests0
     assert a.cohesive.elements.n_broken > 0 and ref_e["terms"]["contact"]["stored"] > 0
     b = build()
     b.solver.load(state)
@@ -38,6 +40,9 @@ def test_a_restored_run_continues_bitwise_identically(synced):
     assert np.array_equal(np.array(b.solver.x), ref_x)
     assert b.solver.energies() == ref_e
     assert np.array_equal(np.asarray(b.cohesive.elements.broken), np.asarray(a.cohesive.elements.broken))
+    # the pairs' distance bounds come with the state: the restored run tests exactly the pairs the
+    # uninterrupted one does (without them it tested every listed pair until its next search)
+    assert tests_a > 0 and b.contact.driver.stats()["exact_tests"] == tests_a
 
 
 def test_a_state_of_another_model_is_refused():
@@ -71,7 +76,7 @@ def test_a_checkpoint_of_another_layout_is_refused_by_name(tmp_path):
     import h5py
     with h5py.File(path, "r+") as f:
         f.attrs["format"] = "fdem-checkpoint-1"
-    with pytest.raises(ConfigError, match="layout 'fdem-checkpoint-1' of another fdem version; this one reads 'fdem-checkpoint-2'"):
+    with pytest.raises(ConfigError, match="layout 'fdem-checkpoint-1' of another fdem version; this one reads 'fdem-checkpoint-3'"):
         checkpoint.read(path)
     with h5py.File(path, "r+") as f:
         f.attrs["format"] = "something else"

@@ -465,6 +465,52 @@ TEST(MembraneContact, BitwiseIdenticalForAnyThreadCount) {
   EXPECT_TRUE(E[0] == E[1]);
 }
 
+// The per-couple distance bounds are part of a checkpoint: a restored contact skips the couples
+// that the uninterrupted one skips (without them it computed every couple until its next search:
+// the same forces at ~1.3x the cost in the demo triaxial) and gives the same forces.
+TEST(MembraneContact, ARestoredContactSkipsTheCouplesTheUninterruptedOneSkips) {
+  Scene s;
+  membrane_cylinder(s, 96, 24, 0.1, 0.2);
+  std::mt19937_64 g(9);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int k = 0; k < 300; ++k) {
+    const double th = 2 * kPi * u(g), z = 0.02 + 0.16 * u(g), r = 0.1 - 0.011 + 0.004 * u(g);
+    const Vec3 o(r * std::cos(th), r * std::sin(th), z);
+    const Eigen::Matrix3d R = Eigen::Quaterniond::UnitRandom().toRotationMatrix();
+    tet(s, o + R * Vec3(0.008, 0, 0), o + R * Vec3(-0.004, 0.007, 0), o + R * Vec3(-0.004, -0.007, 0), o + R * Vec3(0, 0, 0.009));
+  }
+  std::vector<double> v(s.X.size());
+  std::normal_distribution<double> nd(0.0, 0.1);
+  for (double& w : v) w = nd(g);
+  const double dt = 1e-4;
+  auto a = make(s, params(1e9, 2e-3, 0.5));
+  std::vector<double> x = s.X;
+  for (int step = 0; step < 3; ++step) {
+    compute(a, x, &v, dt);
+    for (std::size_t k = 0; k < x.size(); ++k) x[k] += dt * v[k];
+  }
+  core::Archive saved;
+  a.save(saved);
+  auto b = make(s, params(1e9, 2e-3, 0.5));
+  core::Archive in(saved.bytes);
+  b.load(in);
+  const std::size_t a0 = a.stats().evaluated, b0 = b.stats().evaluated, searches = a.stats().searches;
+  std::vector<double> fa, fb, xb = x;
+  for (int step = 0; step < 4; ++step) {
+    fa = compute(a, x, &v, dt);
+    fb = compute(b, xb, &v, dt);
+    for (std::size_t k = 0; k < x.size(); ++k) x[k] += dt * v[k];
+    xb = x;
+  }
+  const std::size_t ea = a.stats().evaluated - a0, eb = b.stats().evaluated - b0;
+  std::printf("[ measured ] 4 steps: %zu of %zu couple evaluations (uninterrupted), %zu (restored)\n", ea, 4 * a.couples().size(), eb);
+  EXPECT_EQ(a.stats().searches, searches);  // no search in between: the bounds of the saved one decide
+  EXPECT_LT(ea, 4 * a.couples().size() / 2);  // most couples are bounded apart
+  EXPECT_EQ(eb, ea);
+  EXPECT_TRUE(fa == fb);
+  EXPECT_GT(b.touching(), 50u);
+}
+
 TEST(MembraneContact, SurfaceChangeIsBookedAsWork) {
   Scene s = face_scene(1.0e-3);
   auto c = make(s, params(1e9, 2e-3));

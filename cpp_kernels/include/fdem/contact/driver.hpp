@@ -387,6 +387,7 @@ class Driver : public core::ForceTerm {
     a.put(soft_pending_);
     a.put(updates_since_build_);
     a.put(pairs_);
+    a.put(separation_);  // the pairs' distance bounds: a resumed run skips the pairs an uninterrupted one does
     a.put(ppairs_);
     save_states(a, fric_);
     save_states(a, pfric_);
@@ -412,6 +413,8 @@ class Driver : public core::ForceTerm {
       a.put(softened_all_);
     }
   }
+  /// A search at the next update, whatever moved (benchmarks: the distance bounds of a fresh list).
+  void request_search() { dirty_ = true; }
   void load(core::Archive& a) override {
     a.expect("contact", topo.n_elems);
     a.expect("platens", static_cast<std::int64_t>(platens.size()));
@@ -423,7 +426,8 @@ class Driver : public core::ForceTerm {
     a.get(updates_since_build_);
     a.get(pairs_);
     list_pair_elems();
-    separation_.clear();  // unknown until the next search
+    a.get(separation_);
+    if (!separation_.empty() && separation_.size() != pairs_.size()) throw std::invalid_argument("contact: the checkpoint's pair bounds do not match its pairs");
     a.get(ppairs_);
     load_states(a, fric_);
     load_states(a, pfric_);
@@ -568,7 +572,7 @@ class Driver : public core::ForceTerm {
     std::sort(pair_elems_.begin(), pair_elems_.end());
     pair_elems_.erase(std::unique(pair_elems_.begin(), pair_elems_.end()), pair_elems_.end());
   }
-  std::vector<double> separation_;    // [pair] face-plane separation at the search less the margin (not state)
+  std::vector<double> separation_;    // [pair] face-plane separation at the search less the margin (checkpointed: not state, but it decides the cost)
   double moved_ = 0.0;                // largest node move since the search [m]
   bool skip_ = false;
   core::NodeForceScatter scatter_;     // the contact forces of the last update, per node
@@ -985,7 +989,7 @@ class Driver : public core::ForceTerm {
     const std::ptrdiff_t n_tt = static_cast<std::ptrdiff_t>(pairs_.size());
     const std::ptrdiff_t nq = n_tt + static_cast<std::ptrdiff_t>(ppairs_.size());
     std::size_t degenerate = 0, exact = 0;
-    skip_ = separation_.size() == pairs_.size();  // not after a restore: every pair tested (the same result)
+    skip_ = separation_.size() == pairs_.size();  // unknown after a migration: every pair tested (the same result)
     element_bounds(x);
 #pragma omp parallel for schedule(dynamic, 256) reduction(+ : degenerate, exact) if (nq > 64)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {

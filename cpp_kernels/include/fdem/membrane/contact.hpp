@@ -245,6 +245,7 @@ struct ContactStats {
   std::size_t touching[3] = {0, 0, 0};  ///< couples in contact at the last compute, per kind
   std::size_t searches = 0;             ///< candidate searches since set-up
   std::size_t computes = 0;             ///< computes since set-up
+  std::size_t evaluated = 0;            ///< couples whose closest points were computed, cumulative (the rest were bounded apart)
   std::size_t degenerate = 0;           ///< couples at zero distance or with a degenerate primitive, cumulative
   std::size_t crossed = 0;              ///< couples in contact seen from the wrong side at the last compute
   std::size_t surface_changes = 0;      ///< set_particle_surface() calls taken into account
@@ -444,6 +445,7 @@ class ParticleContact : public core::ForceTerm {
     a.put(x_build_);
     a.put(watched_);
     a.put(couples_);
+    a.put(q_d0_);  // the couples' distances at the search: a resumed run skips the couples an uninterrupted one does
     a.put(keys_);
     contact::save_states(a, fric_);
     a.put(slot_node_);
@@ -469,7 +471,8 @@ class ParticleContact : public core::ForceTerm {
     a.get(x_build_);
     a.get(watched_);
     a.get(couples_);
-    q_d0_.clear();  // unknown until the next search: every couple computed (the same result)
+    a.get(q_d0_);
+    if (!q_d0_.empty() && q_d0_.size() != couples_.size()) throw std::invalid_argument("membrane_contact: the checkpoint's couple distances do not match its couples");
     a.get(keys_);
     contact::load_states(a, fric_);
     a.get(slot_node_);
@@ -523,6 +526,8 @@ class ParticleContact : public core::ForceTerm {
   double surface_work() const { return surface_work_; }       ///< energy of particle-surface changes since begin() [J]
   const ContactStats& stats() const { return stats_; }
   const ContactParams& params() const { return params_; }
+  /// A search at the next compute, whatever moved (benchmarks: the distance bounds of a fresh list).
+  void request_search() { dirty_ = true; }
   std::size_t touching() const { return stats_.touching[0] + stats_.touching[1] + stats_.touching[2]; }
 
   /// Penalty energy of the current candidate couples at positions x, without touching any state
@@ -608,7 +613,7 @@ class ParticleContact : public core::ForceTerm {
   std::vector<double> medge_area_max_;    // [membrane node of mnode_] largest area of its edges
   bool has_pending_ = false, built_ = false, dirty_ = true;
   std::vector<double> x_build_;           // [participating node][3] positions at the last search
-  std::vector<double> q_d0_;              // [couple] its distance at the search (-inf: unknown); not checkpointed
+  std::vector<double> q_d0_;              // [couple] its distance at the search (-inf: unknown); checkpointed (it decides the cost)
   double moved_ = 0.0;                    // largest node displacement since the search [m]
   std::vector<std::int32_t> watched_;     // participating nodes (membrane, then particle)
   std::vector<Couple> couples_;
@@ -1211,16 +1216,19 @@ class ParticleContact : public core::ForceTerm {
     // a couple whose distance at the search less twice the largest node displacement since is
     // still at least the skin cannot touch: no geometry needed (the same result, no_contact)
     const double reach = params_.skin * (1.0 + 1e-9) + 2.0 * moved_;  // the margin covers round-off
-    const bool bound = q_d0_.size() == couples_.size();  // not after a restore: all computed
-#pragma omp parallel for schedule(dynamic, 256) if (nq > 256)
+    const bool bound = q_d0_.size() == couples_.size();  // unknown after a migration: all computed (the same result)
+    std::size_t evaluated = 0;
+#pragma omp parallel for schedule(dynamic, 256) reduction(+ : evaluated) if (nq > 256)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {
       if (bound && q_d0_[static_cast<std::size_t>(q)] >= reach) {
         no_contact(static_cast<std::size_t>(q));
         q_bad_[static_cast<std::size_t>(q)] = 0;
       } else {
         couple(x, v, dt, static_cast<std::size_t>(q));
+        ++evaluated;
       }
     }
+    stats_.evaluated += evaluated;
     // serial sums in couple order: the same doubles for any thread count
     double ep = 0.0, es = 0.0, ed = 0.0, dmin = std::numeric_limits<double>::infinity();
     std::size_t touch[3] = {0, 0, 0}, bad = 0, crossed = 0;
