@@ -52,6 +52,10 @@ def _check_membrane(m: dict, cfg: dict) -> None:
         raise ConfigError(f"membrane.n_theta must be even (alternating diagonals), got {m['n_theta']}")
 
 
+# The default search buffer of the membrane contact, per skin: a smaller list (fewer couples swept
+# at every step) against more searches (a search when a node moved buffer/2).
+DEFAULT_BUFFER_PER_SKIN = 0.2
+
 MEMBRANE_CONTACT = Section({
     "friction": Param(0.5, "-", "Coulomb coefficient between the membrane and the particles", nonnegative,
                       "assumption: rubber pressed on rock grips (the compression-shell correction, sources.md [S34], assumes it "
@@ -62,7 +66,9 @@ MEMBRANE_CONTACT = Section({
                      "the run's dt drops 1.3 % (docs/membrane.md)"),
     "skin": Param(0.0, "m", "contact distance from the membrane mid-surface; 0 = t0/2 (the rubber's inner face)", nonnegative,
                   "the membrane's half thickness"),
-    "buffer": Param(0.0, "m", "search buffer (re-search after a node moved buffer/2); 0 = the skin", nonnegative, "choice"),
+    "buffer": Param(0.0, "m", "search buffer (re-search after a node moved buffer/2); 0 = the skin / 5", nonnegative,
+                    "choice: in the consolidated breakable demo triaxial, the skin / 5 lists 28k couples per rank "
+                    "instead of 105k (buffer = the skin) and the membrane contact costs 30 % less (docs/membrane.md)"),
     "kt_ratio": Param(1.0, "-", "tangential spring of a couple / its normal penalty K A", positive,
                       "assumption: the stick displacement at the Coulomb limit is mu times the normal closing"),
     "feature_angle_deg": Param(1.0, "deg", "particle edges whose two faces turn less than this are no edge-edge primitive "
@@ -473,7 +479,7 @@ def build_membrane_contact(membrane: Membrane, particle_triangles: np.ndarray, X
     m = m if m is not None else membrane.config
     c = m["contact"]
     K, skin = contact_penalty(m), contact_skin(m)
-    buffer = c["buffer"] if c["buffer"] > 0 else skin
+    buffer = c["buffer"] if c["buffer"] > 0 else DEFAULT_BUFFER_PER_SKIN * skin
     params = kernel_params(_M.ContactParams(), penalty=K, skin=skin, buffer=buffer, friction=c["friction"], kt_ratio=c["kt_ratio"],
                            feature_angle=math.radians(c["feature_angle_deg"]))
     try:
