@@ -427,20 +427,28 @@ TEST(MembraneContact, CoulombFrictionSlidesAtMuNAndDissipatesMuNTimesTheSlip) {
   EXPECT_NEAR(D, mu * N * 199 * dt * vel, 1e-6 * D);
 }
 
-TEST(MembraneContact, BitwiseIdenticalForAnyThreadCount) {
+// A 96 x 24 membrane cylinder (R = 0.1 m, H = 0.2 m) with n randomly turned tets just inside its
+// wall, and random node velocities v (0.1 m/s rms); seed fixes both.
+Scene tets_at_the_wall(unsigned seed, int n, std::vector<double>& v) {
   Scene s;
   membrane_cylinder(s, 96, 24, 0.1, 0.2);
-  std::mt19937_64 g(8);
+  std::mt19937_64 g(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
-  for (int k = 0; k < 400; ++k) {
+  for (int k = 0; k < n; ++k) {
     const double th = 2 * kPi * u(g), z = 0.02 + 0.16 * u(g), r = 0.1 - 0.011 + 0.004 * u(g);
     const Vec3 o(r * std::cos(th), r * std::sin(th), z);
     const Eigen::Matrix3d R = Eigen::Quaterniond::UnitRandom().toRotationMatrix();
     tet(s, o + R * Vec3(0.008, 0, 0), o + R * Vec3(-0.004, 0.007, 0), o + R * Vec3(-0.004, -0.007, 0), o + R * Vec3(0, 0, 0.009));
   }
-  std::vector<double> v(s.X.size());
+  v.assign(s.X.size(), 0.0);
   std::normal_distribution<double> nd(0.0, 0.1);
   for (double& w : v) w = nd(g);
+  return s;
+}
+
+TEST(MembraneContact, BitwiseIdenticalForAnyThreadCount) {
+  std::vector<double> v;
+  const Scene s = tets_at_the_wall(8, 400, v);
   std::vector<double> f[2], E[2];
   const int threads[2] = {1, 2};
   std::size_t couples = 0, touching = 0;
@@ -469,19 +477,8 @@ TEST(MembraneContact, BitwiseIdenticalForAnyThreadCount) {
 // that the uninterrupted one skips (without them it computed every couple until its next search:
 // the same forces at ~1.3x the cost in the demo triaxial) and gives the same forces.
 TEST(MembraneContact, ARestoredContactSkipsTheCouplesTheUninterruptedOneSkips) {
-  Scene s;
-  membrane_cylinder(s, 96, 24, 0.1, 0.2);
-  std::mt19937_64 g(9);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  for (int k = 0; k < 300; ++k) {
-    const double th = 2 * kPi * u(g), z = 0.02 + 0.16 * u(g), r = 0.1 - 0.011 + 0.004 * u(g);
-    const Vec3 o(r * std::cos(th), r * std::sin(th), z);
-    const Eigen::Matrix3d R = Eigen::Quaterniond::UnitRandom().toRotationMatrix();
-    tet(s, o + R * Vec3(0.008, 0, 0), o + R * Vec3(-0.004, 0.007, 0), o + R * Vec3(-0.004, -0.007, 0), o + R * Vec3(0, 0, 0.009));
-  }
-  std::vector<double> v(s.X.size());
-  std::normal_distribution<double> nd(0.0, 0.1);
-  for (double& w : v) w = nd(g);
+  std::vector<double> v;
+  const Scene s = tets_at_the_wall(9, 300, v);
   const double dt = 1e-4;
   auto a = make(s, params(1e9, 2e-3, 0.5));
   std::vector<double> x = s.X;
