@@ -47,6 +47,16 @@ double max_edge(const Mat34& x) {
 }
 
 // Random tet of reasonable quality around c, size ~ s.
+// Entries uniform in [-1, 1] drawn from g (Eigen's Random draws from std::rand, whose state
+// depends on the tests run before).
+Mat34 random_entries(std::mt19937_64& g) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Mat34 m;
+  for (int k = 0; k < 4; ++k)
+    for (int d = 0; d < 3; ++d) m(d, k) = u(g);
+  return m;
+}
+
 Mat34 random_tet(std::mt19937_64& g, const Vector3d& c, double s) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (;;) {
@@ -709,10 +719,10 @@ TEST(ContactPotentialTet, NearDegenerateConfigurationsStayConsistent) {
     Mat34 b;
     switch (t % 6) {
       case 0:  // coincident with rounding-level noise
-        b = a + 1e-15 * Mat34::Random();
+        b = a + 1e-15 * random_entries(g);
         break;
       case 1:  // shared face, nodes perturbed at rounding level
-        b = mirror_through_face0(a) + 1e-16 * Mat34::Random();
+        b = mirror_through_face0(a) + 1e-16 * random_entries(g);
         break;
       case 2: {  // a node of b on a face of a, b otherwise inside or outside
         const Vector4d l = Vector4d(0.0, std::abs(u(g)), std::abs(u(g)), std::abs(u(g)));

@@ -25,6 +25,15 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// A uniformly random rotation drawn from g (a normalised 4-vector of normals is a uniform unit
+// quaternion): Eigen's UnitRandom draws from std::rand, whose state depends on the tests run before.
+Eigen::Matrix3d random_rotation(std::mt19937_64& g) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::Quaterniond q(n(g), n(g), n(g), n(g));
+  q.normalize();
+  return q.toRotationMatrix();
+}
+
 // Nodes X (membrane first, then particles), membrane and particle triangles.
 struct Scene {
   std::vector<double> X;
@@ -314,7 +323,7 @@ TEST(MembraneContact, SearchListsEveryCoupleWithinTheSkin) {
   for (int k = 0; k < 60; ++k) {
     const double th = 2 * kPi * u(g), z = 0.02 + 0.16 * u(g), r = 0.1 - 0.012 + 0.01 * u(g);
     const Vec3 o(r * std::cos(th), r * std::sin(th), z);
-    const Eigen::Matrix3d R = Eigen::Quaterniond::UnitRandom().toRotationMatrix();
+    const Eigen::Matrix3d R = random_rotation(g);
     tet(s, o + R * Vec3(0.008, 0, 0), o + R * Vec3(-0.004, 0.007, 0), o + R * Vec3(-0.004, -0.007, 0), o + R * Vec3(0, 0, 0.009));
   }
   const double skin = 2e-3;
@@ -437,7 +446,7 @@ Scene tets_at_the_wall(unsigned seed, int n, std::vector<double>& v) {
   for (int k = 0; k < n; ++k) {
     const double th = 2 * kPi * u(g), z = 0.02 + 0.16 * u(g), r = 0.1 - 0.011 + 0.004 * u(g);
     const Vec3 o(r * std::cos(th), r * std::sin(th), z);
-    const Eigen::Matrix3d R = Eigen::Quaterniond::UnitRandom().toRotationMatrix();
+    const Eigen::Matrix3d R = random_rotation(g);
     tet(s, o + R * Vec3(0.008, 0, 0), o + R * Vec3(-0.004, 0.007, 0), o + R * Vec3(-0.004, -0.007, 0), o + R * Vec3(0, 0, 0.009));
   }
   v.assign(s.X.size(), 0.0);
