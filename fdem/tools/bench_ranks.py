@@ -6,8 +6,9 @@ The test is set up as `fdem triaxial` sets it up (its config, --set items), then
 --steps steps from the installation (the pressure ramping up on the membrane, the contacts of the
 packing all present), or with --checkpoint from the state of a run's checkpoint (written by that
 many ranks: a consolidated or sheared sample, where the membrane presses and fracture faces
-touch; the stage's controls are not run, the step's cost is the same); each rank reports its wall time in the advance, the split of it (bulk and
-node update, each term), its cells, CIEs, contact couples and ghost nodes, then the time of a
+touch; the stage's controls are not run, the step's cost is the same). Each rank reports its
+wall time in the advance, the split of it (bulk and node update, each term), its cells, CIEs,
+contact couples and ghost nodes, its peak resident memory (maxrss_MB), then the time of a
 migration of every particle to the next rank (docs/parallel.md, "Migration") and of the step
 after it. Rank 0 prints one JSON object.
 """
@@ -15,6 +16,7 @@ after it. Rank 0 prints one JSON object.
 from __future__ import annotations
 
 import json
+import resource
 import time as wallclock
 
 import numpy as np
@@ -49,14 +51,17 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     st = run.contact.driver.stats()
     part = run.partition
     cells = int(np.count_nonzero(part.cell_owner == part.rank)) if part is not None else run.model.n_cells
-    mine = {"rank": comm.Get_rank(), "wall_s": wall, "per_step_s": wall / steps, "terms_s": terms,
+    ms = test.mcontact.kernel.stats()
+    mine = {"rank": comm.Get_rank(), "maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,  # kB on Linux
+            "wall_s": wall, "per_step_s": wall / steps, "terms_s": terms,
             "bulk_and_update_s": wall - sum(terms.values()), "cells": cells,
             "cies": int(run.cohesive.n_cie) if run.cohesive is not None else 0,
             "contact_pairs": int(st["pairs"] + st["platen_pairs"]), "contact_touching": int(st["touching"]),
             "exact_tests_per_step": (st["exact_tests"] - st0["exact_tests"]) / steps,
             "contact_search_s": st["t_search"] - st0["t_search"], "contact_narrow_s": st["t_narrow"] - st0["t_narrow"],
-            "contact_searches": st["searches"] - st0["searches"], "membrane_contact_searches": test.mcontact.kernel.stats()["searches"] - ms0,
-            "membrane_contact": {k: v for k, v in test.mcontact.kernel.stats().items() if k.startswith(("couples", "touching"))}, "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
+            "contact_searches": st["searches"] - st0["searches"], "membrane_contact_searches": ms["searches"] - ms0,
+            "membrane_contact": {k: v for k, v in ms.items() if k.startswith(("couples", "touching"))},
+            "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
             "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles)}
     # a migration of every particle to the next rank (the worst case; one process: the searches
     # it makes) and the step after it, which searches

@@ -310,3 +310,20 @@ def test_a_shearing_too_short_to_analyse_has_nan_in_its_summary(runs, tmp_path, 
     s = json.loads((out / "summary.json").read_text())
     assert s["shear_analysis"].startswith("not analysed") and s["q_peak_Pa"] == "nan" and s["E_50_Pa"] == "nan"  # write_json
     assert "q_peak nan MPa" in capsys.readouterr().out
+
+
+def test_bench_ranks_measures_the_steps_after_a_runs_checkpoint(runs):
+    # `fdem bench-ranks --checkpoint` (a benchmark: nothing timed is asserted) starts from the
+    # state the run ended in, not from the installation, and reports that state's couples
+    from mpi4py import MPI
+
+    from fdem.tools import bench_ranks
+
+    folder, s = runs["one"]
+    res = bench_ranks.measure(load(1), 6, MPI.COMM_SELF, checkpoint=folder / "checkpoint.h5", warmup=4, search=True)
+    rank = res["per_rank"][0]
+    assert res["steps_done"] == s["steps"] + 4 + 6 + 1  # the checkpoint's steps, warm-up, measured, after the migration's searches
+    assert res["time_s"] > s["time_s"]
+    assert rank["contact_searches"] == 0 and rank["exact_tests_per_step"] > 0 and rank["contact_touching"] > 0
+    assert sum(rank["membrane_contact"][k] for k in rank["membrane_contact"] if k.startswith("touching")) > 0
+    assert rank["maxrss_MB"] > 0 and set(rank["terms_s"]) >= {"contact", "membrane", "membrane_contact", "pressure", "cohesive"}
