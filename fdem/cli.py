@@ -18,7 +18,7 @@ def common_options(p: argparse.ArgumentParser, out_default: str) -> None:
                    help="override one config value (TOML syntax), repeatable")
     p.add_argument("--out", default=out_default, help=f"output folder (default {out_default})")
     p.add_argument("--seed", type=int, default=None, help="random seed (run.seed)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar: a status line every 10 minutes instead (logs)")
 
 
 def report_energies(s: dict) -> str:

@@ -31,6 +31,7 @@ from fdem.physics.term import Term
 from fdem.run import output, time_step
 from fdem.run.node_sets import NodeSets
 from fdem.run.stages import At, Every, Stage
+from fdem.run.status import STATUS_MINUTES, StatusLog
 
 TIME = Section({
     "duration": Param(1e-3, "s", "simulated time", positive, "chosen (the elastic demo)"),
@@ -173,6 +174,7 @@ class Run:
         self._end_stage = False
         self.row_view: Callable | None = None  # an experiment's ordering of the history columns
         self.advance_wall = 0.0  # wall time inside solver.advance (C++), the rest is Python
+        self.status_seconds = 60.0 * STATUS_MINUTES  # a status line this often without a progress bar (None: never)
         # the terms' compute inside those advances (the solver's term_seconds also count the
         # computes outside them, at set-up and history rows: cost_split books those out of Python)
         self.advance_term_seconds: dict[str, float] = {}
@@ -390,6 +392,9 @@ class Run:
 
         total = sum(s.length(self.dt) or 0 for s in stages)
         bar = tqdm(total=total, unit="step", disable=(None if progress is None else not progress), desc="fdem", leave=False)
+        # without the bar (a log): a line every few minutes, from the process that writes the run
+        talks = self.partition is None or self.partition.rank == 0
+        log = StatusLog(self.status_seconds) if progress is False and talks and self.status_seconds is not None else None
         first = int(resume["stage"]) if resume else 0
         try:
             for k in range(first, len(stages)):
@@ -429,9 +434,11 @@ class Run:
                     t_adv, before = wallclock.perf_counter(), dict(self.solver.term_seconds)
                     self.solver.advance(int(nxt) - step)
                     self.advance_wall += wallclock.perf_counter() - t_adv
-                    for k, v in self.solver.term_seconds.items():  # the terms' share of this advance only
-                        self.advance_term_seconds[k] = self.advance_term_seconds.get(k, 0.0) + float(v - before.get(k, 0.0))
+                    for name, v in self.solver.term_seconds.items():  # the terms' share of this advance only
+                        self.advance_term_seconds[name] = self.advance_term_seconds.get(name, 0.0) + float(v - before.get(name, 0.0))
                     bar.update(int(nxt) - step)
+                    if log is not None:
+                        log.update(stage.name, k, len(stages), self.step, self.stage_started_at, end)
                 if stage.exit:
                     stage.exit(self)
         finally:
