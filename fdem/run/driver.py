@@ -175,6 +175,7 @@ class Run:
         self.row_view: Callable | None = None  # an experiment's ordering of the history columns
         self.advance_wall = 0.0  # wall time inside solver.advance (C++), the rest is Python
         self.status_seconds = 60.0 * STATUS_MINUTES  # a status line this often without a progress bar (None: never)
+        self.status_label = ""  # names the run in those lines: its output folder (run())
         # the terms' compute inside those advances (the solver's term_seconds also count the
         # computes outside them, at set-up and history rows: cost_split books those out of Python)
         self.advance_term_seconds: dict[str, float] = {}
@@ -394,7 +395,8 @@ class Run:
         bar = tqdm(total=total, unit="step", disable=(None if progress is None else not progress), desc="fdem", leave=False)
         # without the bar (a log): a line every few minutes, from the process that writes the run
         talks = self.partition is None or self.partition.rank == 0
-        log = StatusLog(self.status_seconds) if progress is False and talks and self.status_seconds is not None else None
+        log = (StatusLog(self.status_seconds, label=self.status_label) if progress is False and talks and self.status_seconds is not None
+               else None)
         first = int(resume["stage"]) if resume else 0
         try:
             for k in range(first, len(stages)):
@@ -455,6 +457,7 @@ class Run:
         checkpoints: an fdem.run.checkpoint.Policy (None: no checkpoints); resume: a Checkpoint
         of this run (fdem.run.checkpoint.read) to continue from, bitwise as if never stopped."""
         path = self.output_folder(out_dir)
+        self.status_label = str(out_dir)
         scratch = path if path != Path(out_dir) else None
         folder = output.RunFolder(path)
         (folder.path / "config.toml").write_text(config_text or "")

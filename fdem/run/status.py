@@ -31,8 +31,9 @@ class StatusLog:
 
     def __init__(self, every_s: float = 60.0 * STATUS_MINUTES, clock: Callable[[], float] = wallclock.perf_counter,
                  write: Callable[[str], None] = lambda line: print(line, flush=True),
-                 now: Callable[[], datetime] = datetime.now):
+                 now: Callable[[], datetime] = datetime.now, label: str = ""):
         self.every_s, self.clock, self.write, self.now = float(every_s), clock, write, now
+        self.label = f"{label}: " if label else ""  # which run (a campaign's runs share a log)
         self._stage = None
         self._t = self._step = 0
 
@@ -46,7 +47,7 @@ class StatusLog:
         if t - self._t < self.every_s or step == self._step:
             return None
         rate = (step - self._step) / (t - self._t)
-        line = f"[{self.now():%H:%M:%S}] stage {index + 1}/{n_stages} {stage}: step {step - started:,}"
+        line = f"[{self.now():%H:%M:%S}] {self.label}stage {index + 1}/{n_stages} {stage}: step {step - started:,}"
         if math.isfinite(end):
             left = max(end - step, 0)
             line += (f" of at most {int(end - started):,} ({100.0 * (step - started) / max(end - started, 1):.1f} %), "

@@ -10,14 +10,14 @@ from fdem.run.status import StatusLog, duration
 def test_a_line_every_interval_with_the_rate_since_the_last_one_and_the_time_to_the_bound():
     t = [0.0]
     lines = []
-    log = StatusLog(every_s=600.0, clock=lambda: t[0], write=lines.append, now=lambda: datetime(2026, 12, 18, 1, 2, 3))
+    log = StatusLog(every_s=600.0, clock=lambda: t[0], write=lines.append, now=lambda: datetime(2026, 12, 18, 1, 2, 3), label="results/tx")
     assert log.update("consolidate", 0, 2, step=0, started=0, end=100_000) is None  # the stage begins: no rate yet
     t[0] = 599.0
     assert log.update("consolidate", 0, 2, step=5_990, started=0, end=100_000) is None  # before the interval
     t[0] = 600.0
     line = log.update("consolidate", 0, 2, step=6_000, started=0, end=100_000)
     # 6,000 steps in 600 s: 10 steps/s, 94,000 steps to the bound: 9,400 s
-    assert line == "[01:02:03] stage 1/2 consolidate: step 6,000 of at most 100,000 (6.0 %), 10.0 steps/s, ~2 h 36 min to the bound"
+    assert line == "[01:02:03] results/tx: stage 1/2 consolidate: step 6,000 of at most 100,000 (6.0 %), 10.0 steps/s, ~2 h 36 min to the bound"
     t[0] = 1500.0
     line = log.update("consolidate", 0, 2, step=24_000, started=0, end=100_000)  # 18,000 steps in 900 s since the last
     assert line.endswith("step 24,000 of at most 100,000 (24.0 %), 20.0 steps/s, ~1 h 03 min to the bound")
@@ -35,7 +35,7 @@ def test_a_run_without_the_progress_bar_writes_its_status_lines(tmp_path, capsys
     r = explicit_run.Run.from_config(cfg, name="contact")
     r.status_seconds = 0.0  # every advance
     explicit_run.execute(r, cfg, tmp_path / "quiet", "contact", progress=False)
-    lines = [ln for ln in capsys.readouterr().out.splitlines() if "stage 1/1 run: step" in ln]
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if f"{tmp_path / 'quiet'}: stage 1/1 run: step" in ln]
     assert lines and all("steps/s" in ln and "of at most" in ln for ln in lines)
     assert lines[-1].split("step ")[1].startswith(f"{r.step:,} of at most")  # the last advance ended the stage
     r2 = explicit_run.Run.from_config(cfg, name="contact")
