@@ -217,7 +217,7 @@ def add_parser(subparsers, common=None) -> argparse.ArgumentParser:
                    help="override one config value (TOML syntax), repeatable")
     p.add_argument("--seed", type=int, default=None, help="random seed (run.seed)")
     p.add_argument("--out", default="results/triaxial-series", help="series folder (default results/triaxial-series)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar: each run prints a status line every 10 minutes instead (logs)")
     p.set_defaults(func=cmd_series, mpi=True)  # the runs split over the ranks
     return p
 

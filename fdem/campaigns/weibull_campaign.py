@@ -357,7 +357,7 @@ def add_parser(subparsers, common=None) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="base random seed (run.seed); run i uses seed + i")
     p.add_argument("--out", default="results/weibull", help="campaign folder (default results/weibull)")
     p.add_argument("--threads", type=int, default=None, help="OpenMP threads per run (run.threads; 0 = all cores)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar: each run prints a status line every 10 minutes instead (logs)")
     p.set_defaults(func=cmd_weibull, mpi=True)  # the runs split over the ranks
     return p
 

@@ -67,7 +67,7 @@ MEMBRANE_CONTACT = Section({
     "skin": Param(0.0, "m", "contact distance from the membrane mid-surface; 0 = t0/2 (the rubber's inner face)", nonnegative,
                   "the membrane's half thickness"),
     "buffer": Param(0.0, "m", "search buffer (re-search after a node moved buffer/2); 0 = the skin / 5", nonnegative,
-                    "choice: in the consolidated breakable demo triaxial, the skin / 5 lists 28k couples per rank "
+                    "choice: in the breakable demo triaxial, consolidating, the skin / 5 lists 28k couples per rank "
                     "instead of 105k (buffer = the skin) and the membrane contact costs 30 % less (docs/membrane.md)"),
     "kt_ratio": Param(1.0, "-", "tangential spring of a couple / its normal penalty K A", positive,
                       "assumption: the stick displacement at the Coulomb limit is mu times the normal closing"),

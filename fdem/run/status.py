@@ -27,7 +27,7 @@ def duration(seconds: float) -> str:
 
 class StatusLog:
     """Call update() after every advance; it writes a line when `every_s` of wall time have
-    passed since the last one (or since the stage began)."""
+    passed since the last one (or since the stage's first update, which sets the baseline)."""
 
     def __init__(self, every_s: float = 60.0 * STATUS_MINUTES, clock: Callable[[], float] = wallclock.perf_counter,
                  write: Callable[[str], None] = lambda line: print(line, flush=True),
@@ -44,7 +44,7 @@ class StatusLog:
         if self._stage != (index, started):  # a new stage: its rate counts from here
             self._stage, self._t, self._step = (index, started), t, step
             return None
-        if t - self._t < self.every_s or step == self._step:
+        if t - self._t < self.every_s or step == self._step or not t > self._t:
             return None
         rate = (step - self._step) / (t - self._t)
         line = f"[{self.now():%H:%M:%S}] {self.label}stage {index + 1}/{n_stages} {stage}: step {step - started:,}"

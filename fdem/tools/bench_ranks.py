@@ -36,10 +36,10 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     solver = run.solver
     if checkpoint is not None:
         ckpt.read(checkpoint, rank=comm.Get_rank()).restore(run)
-        if search:  # fresh lists, as an uninterrupted run has them after its next searches
+        if search:  # fresh lists (searched at the first step), for comparison, or for a --set of a search buffer
             run.contact.driver.request_search()
             test.mcontact.kernel.request_search()
-    solver.advance(warmup)  # the first search and the caches (after a restore: until both contacts searched again)
+    solver.advance(warmup)  # the first search and the caches
     before = dict(solver.term_seconds)
     st0 = run.contact.driver.stats()
     ms0 = test.mcontact.kernel.stats()["searches"]
@@ -90,10 +90,9 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("--sample", required=True, help="the sample folder")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a configuration value")
     p.add_argument("--steps", type=int, default=500, help="steps measured (after the warm-up steps)")
-    p.add_argument("--search", action="store_true", help="with --checkpoint: both contacts search at the first step (a "
-                   "checkpoint of fdem-checkpoint-2 carries no distance bounds: without a search every couple is computed)")
-    p.add_argument("--warmup", type=int, default=10, help="steps before the measured ones (from a checkpoint: enough for both "
-                   "contacts to search again, whose per-couple distance bounds a restore does not carry)")
+    p.add_argument("--search", action="store_true", help="with --checkpoint: both contacts search at the first step: fresh "
+                   "lists, for comparison; needed when --set changes a search buffer (the checkpoint's lists are the old one's)")
+    p.add_argument("--warmup", type=int, default=10, help="steps before the measured ones")
     p.add_argument("--checkpoint", default=None, help="start from the state of this checkpoint of a run of the same test "
                    "(written on as many ranks), instead of the installation")
     p.set_defaults(func=_command, mpi=True)

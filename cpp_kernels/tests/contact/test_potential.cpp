@@ -46,7 +46,6 @@ double max_edge(const Mat34& x) {
   return l;
 }
 
-// Random tet of reasonable quality around c, size ~ s.
 // Entries uniform in [-1, 1] drawn from g (Eigen's Random draws from std::rand, whose state
 // depends on the tests run before).
 Mat34 random_entries(std::mt19937_64& g) {
@@ -57,6 +56,7 @@ Mat34 random_entries(std::mt19937_64& g) {
   return m;
 }
 
+// Random tet of reasonable quality around c, size ~ s.
 Mat34 random_tet(std::mt19937_64& g, const Vector3d& c, double s) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (;;) {

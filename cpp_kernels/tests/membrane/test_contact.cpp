@@ -327,81 +327,87 @@ TEST(MembraneContact, SearchListsEveryCoupleWithinTheSkin) {
     tet(s, o + R * Vec3(0.008, 0, 0), o + R * Vec3(-0.004, 0.007, 0), o + R * Vec3(-0.004, -0.007, 0), o + R * Vec3(0, 0, 0.009));
   }
   const double skin = 2e-3;
-  auto c = make(s, params(1e9, skin));
-  std::vector<double> x = s.X;
-  compute(c, x);
-  const std::size_t searches = c.stats().searches;
-  // move every node by less than buffer/2: no new search, the list must still be complete
-  std::vector<double> y = x;
-  std::mt19937_64 g2(4);
-  std::uniform_real_distribution<double> w(-1.0, 1.0);
-  for (std::size_t k = 0; k < y.size() / 3; ++k) {
-    Vec3 d(w(g2), w(g2), w(g2));
-    d *= 0.49 * skin / 2.0 / std::max(1e-12, d.norm());  // buffer = skin
-    for (int i = 0; i < 3; ++i) y[3 * k + i] += d[i];
+  for (const double ratio : {1.0, 0.2}) {  // buffer = the skin, and skin/5 (the default of fdem.physics.membrane)
+    SCOPED_TRACE(ratio);
+    membrane::ContactParams prm = params(1e9, skin);
+    prm.buffer = ratio * skin;
+    auto c = make(s, prm);
+    std::vector<double> x = s.X;
+    compute(c, x);
+    const std::size_t searches = c.stats().searches;
+    // move every node by less than buffer/2: no new search, the list must still be complete
+    std::vector<double> y = x;
+    std::mt19937_64 g2(4);
+    std::uniform_real_distribution<double> w(-1.0, 1.0);
+    for (std::size_t k = 0; k < y.size() / 3; ++k) {
+      Vec3 d(w(g2), w(g2), w(g2));
+      d *= 0.49 * prm.buffer / 2.0 / std::max(1e-12, d.norm());
+      for (int i = 0; i < 3; ++i) y[3 * k + i] += d[i];
+    }
+    const std::vector<double> f_moved = compute(c, y);
+    EXPECT_EQ(c.stats().searches, searches);
+    // the couples skipped as provably apart (their distance at the search less twice the nodes'
+    // largest move is still the skin) are none that touch: a contact searched afresh at y, which
+    // skips by its own distances, gives the same doubles
+    auto fresh = make(s, prm);
+    const std::vector<double> f_fresh = compute(fresh, y);
+    EXPECT_EQ(f_moved, f_fresh);
+    EXPECT_GT(fresh.stats().touching[0] + fresh.stats().touching[1] + fresh.stats().touching[2], 50u);
+    EXPECT_EQ(c.energy().stored, fresh.energy().stored);
+    // brute force over all pairs of the moved state
+    std::vector<std::array<std::int32_t, 3>> listed;
+    for (std::size_t q = 0; q < c.couples().size(); ++q)
+      listed.push_back({static_cast<std::int32_t>(c.couples()[q].kind), c.couples()[q].i, c.couples()[q].j});
+    std::sort(listed.begin(), listed.end());
+    auto has = [&](int kind, std::int32_t i, std::int32_t j) { return std::binary_search(listed.begin(), listed.end(), std::array<std::int32_t, 3>{kind, i, j}); };
+    std::size_t within = 0, missing = 0;
+    const auto& pn = c.particle_nodes();
+    const auto& mn = c.membrane_nodes();
+    const auto& pt = c.particle_triangles();
+    const auto& pe = c.feature_edges();
+    const auto& me = c.membrane_edges();
+    const std::size_t nmt = s.mtri.size() / 3;
+    for (std::size_t a = 0; a < pn.size(); ++a)
+      for (std::size_t t = 0; t < nmt; ++t) {
+        double wgt[3];
+        const Vec3 p = s.node(pn[a], y);
+        membrane::closest_on_triangle(p, s.node(s.mtri[3 * t], y), s.node(s.mtri[3 * t + 1], y), s.node(s.mtri[3 * t + 2], y), wgt);
+        const Vec3 cp = wgt[0] * s.node(s.mtri[3 * t], y) + wgt[1] * s.node(s.mtri[3 * t + 1], y) + wgt[2] * s.node(s.mtri[3 * t + 2], y);
+        if ((p - cp).norm() < skin) {
+          ++within;
+          missing += !has(0, static_cast<std::int32_t>(a), static_cast<std::int32_t>(t));
+        }
+      }
+    for (std::size_t m = 0; m < mn.size(); ++m)
+      for (std::size_t t = 0; 3 * t < pt.size(); ++t) {
+        double wgt[3];
+        const Vec3 p = s.node(mn[m], y);
+        const Vec3 A = s.node(pt[3 * t], y), B = s.node(pt[3 * t + 1], y), C = s.node(pt[3 * t + 2], y);
+        membrane::closest_on_triangle(p, A, B, C, wgt);
+        if ((p - wgt[0] * A - wgt[1] * B - wgt[2] * C).norm() < skin) {
+          ++within;
+          missing += !has(1, static_cast<std::int32_t>(m), static_cast<std::int32_t>(t));
+        }
+      }
+    for (std::size_t e = 0; 2 * e < pe.size(); ++e)
+      for (std::size_t f = 0; 2 * f < me.size(); ++f) {
+        double ss, tt;
+        const Vec3 P = s.node(pe[2 * e], y), Q = s.node(pe[2 * e + 1], y), A = s.node(me[2 * f], y), B = s.node(me[2 * f + 1], y);
+        membrane::closest_on_segments(P, Q, A, B, ss, tt);
+        if ((P + ss * (Q - P) - A - tt * (B - A)).norm() < skin) {
+          ++within;
+          missing += !has(2, static_cast<std::int32_t>(e), static_cast<std::int32_t>(f));
+        }
+      }
+    std::printf("[ measured ] search, buffer = %.1f skin: %zu couples within the skin (brute force), %zu listed candidates, %zu missing\n", ratio, within,
+                c.couples().size(), missing);
+    EXPECT_GT(within, 50u);
+    EXPECT_EQ(missing, 0u);
+    // one more move beyond buffer/2 triggers a search
+    for (double& v : y) v += 0.6 * skin;
+    compute(c, y);
+    EXPECT_EQ(c.stats().searches, searches + 1);
   }
-  const std::vector<double> f_moved = compute(c, y);
-  EXPECT_EQ(c.stats().searches, searches);
-  // the couples skipped as provably apart (their distance at the search less twice the nodes'
-  // largest move is still the skin) are none that touch: a contact searched afresh at y, which
-  // skips by its own distances, gives the same doubles
-  auto fresh = make(s, params(1e9, skin));
-  const std::vector<double> f_fresh = compute(fresh, y);
-  EXPECT_EQ(f_moved, f_fresh);
-  EXPECT_GT(fresh.stats().touching[0] + fresh.stats().touching[1] + fresh.stats().touching[2], 50u);
-  EXPECT_EQ(c.energy().stored, fresh.energy().stored);
-  // brute force over all pairs of the moved state
-  std::vector<std::array<std::int32_t, 3>> listed;
-  for (std::size_t q = 0; q < c.couples().size(); ++q)
-    listed.push_back({static_cast<std::int32_t>(c.couples()[q].kind), c.couples()[q].i, c.couples()[q].j});
-  std::sort(listed.begin(), listed.end());
-  auto has = [&](int kind, std::int32_t i, std::int32_t j) { return std::binary_search(listed.begin(), listed.end(), std::array<std::int32_t, 3>{kind, i, j}); };
-  std::size_t within = 0, missing = 0;
-  const auto& pn = c.particle_nodes();
-  const auto& mn = c.membrane_nodes();
-  const auto& pt = c.particle_triangles();
-  const auto& pe = c.feature_edges();
-  const auto& me = c.membrane_edges();
-  const std::size_t nmt = s.mtri.size() / 3;
-  for (std::size_t a = 0; a < pn.size(); ++a)
-    for (std::size_t t = 0; t < nmt; ++t) {
-      double wgt[3];
-      const Vec3 p = s.node(pn[a], y);
-      membrane::closest_on_triangle(p, s.node(s.mtri[3 * t], y), s.node(s.mtri[3 * t + 1], y), s.node(s.mtri[3 * t + 2], y), wgt);
-      const Vec3 cp = wgt[0] * s.node(s.mtri[3 * t], y) + wgt[1] * s.node(s.mtri[3 * t + 1], y) + wgt[2] * s.node(s.mtri[3 * t + 2], y);
-      if ((p - cp).norm() < skin) {
-        ++within;
-        missing += !has(0, static_cast<std::int32_t>(a), static_cast<std::int32_t>(t));
-      }
-    }
-  for (std::size_t m = 0; m < mn.size(); ++m)
-    for (std::size_t t = 0; 3 * t < pt.size(); ++t) {
-      double wgt[3];
-      const Vec3 p = s.node(mn[m], y);
-      const Vec3 A = s.node(pt[3 * t], y), B = s.node(pt[3 * t + 1], y), C = s.node(pt[3 * t + 2], y);
-      membrane::closest_on_triangle(p, A, B, C, wgt);
-      if ((p - wgt[0] * A - wgt[1] * B - wgt[2] * C).norm() < skin) {
-        ++within;
-        missing += !has(1, static_cast<std::int32_t>(m), static_cast<std::int32_t>(t));
-      }
-    }
-  for (std::size_t e = 0; 2 * e < pe.size(); ++e)
-    for (std::size_t f = 0; 2 * f < me.size(); ++f) {
-      double ss, tt;
-      const Vec3 P = s.node(pe[2 * e], y), Q = s.node(pe[2 * e + 1], y), A = s.node(me[2 * f], y), B = s.node(me[2 * f + 1], y);
-      membrane::closest_on_segments(P, Q, A, B, ss, tt);
-      if ((P + ss * (Q - P) - A - tt * (B - A)).norm() < skin) {
-        ++within;
-        missing += !has(2, static_cast<std::int32_t>(e), static_cast<std::int32_t>(f));
-      }
-    }
-  std::printf("[ measured ] search: %zu couples within the skin (brute force), %zu listed candidates, %zu missing\n", within, c.couples().size(), missing);
-  EXPECT_GT(within, 50u);
-  EXPECT_EQ(missing, 0u);
-  // one more move beyond buffer/2 triggers a search
-  for (double& v : y) v += 0.6 * skin;
-  compute(c, y);
-  EXPECT_EQ(c.stats().searches, searches + 1);
 }
 
 TEST(MembraneContact, CoulombFrictionSlidesAtMuNAndDissipatesMuNTimesTheSlip) {
@@ -484,7 +490,8 @@ TEST(MembraneContact, BitwiseIdenticalForAnyThreadCount) {
 
 // The per-couple distance bounds are part of a checkpoint: a restored contact skips the couples
 // that the uninterrupted one skips (without them it computed every couple until its next search:
-// the same forces at ~1.3x the cost in the demo triaxial) and gives the same forces.
+// the same forces; the demo triaxial on 2 ranks went 35.6 steps/s so, 40.2 with its lists fresh) and
+// gives the same forces.
 TEST(MembraneContact, ARestoredContactSkipsTheCouplesTheUninterruptedOneSkips) {
   std::vector<double> v;
   const Scene s = tets_at_the_wall(9, 300, v);

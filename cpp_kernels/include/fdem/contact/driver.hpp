@@ -120,6 +120,7 @@ class Driver : public core::ForceTerm {
       kface_[static_cast<std::size_t>(e)] = 8.0 * params.eps_p * a * a / (3.0 * topo.elem_volume[static_cast<std::size_t>(e)]);
     }
     pairs_.clear();
+    separation_.clear();
     ppairs_.clear();
     fric_.clear();
     pfric_.clear();
@@ -989,7 +990,7 @@ class Driver : public core::ForceTerm {
     const std::ptrdiff_t n_tt = static_cast<std::ptrdiff_t>(pairs_.size());
     const std::ptrdiff_t nq = n_tt + static_cast<std::ptrdiff_t>(ppairs_.size());
     std::size_t degenerate = 0, exact = 0;
-    skip_ = separation_.size() == pairs_.size();  // unknown after a migration: every pair tested (the same result)
+    skip_ = separation_.size() == pairs_.size();  // none (a checkpoint of a migration's step): every pair tested, the same result
     element_bounds(x);
 #pragma omp parallel for schedule(dynamic, 256) reduction(+ : degenerate, exact) if (nq > 64)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {

@@ -322,6 +322,7 @@ class ParticleContact : public core::ForceTerm {
     built_ = false;
     dirty_ = true;
     couples_.clear();
+    q_d0_.clear();
     fric_.clear();
     slot_node_.clear();
     slot_force_.clear();
@@ -396,6 +397,7 @@ class ParticleContact : public core::ForceTerm {
     keys_.clear();
     fric_.clear();
     couples_.clear();
+    q_d0_.clear();  // the next compute searches (dirty_); a checkpoint before it has no bounds
     for (const auto& e : all) {
       keys_.push_back(e.first);
       fric_.push_back(e.second.first);
@@ -1216,7 +1218,7 @@ class ParticleContact : public core::ForceTerm {
     // a couple whose distance at the search less twice the largest node displacement since is
     // still at least the skin cannot touch: no geometry needed (the same result, no_contact)
     const double reach = params_.skin * (1.0 + 1e-9) + 2.0 * moved_;  // the margin covers round-off
-    const bool bound = q_d0_.size() == couples_.size();  // unknown after a migration: all computed (the same result)
+    const bool bound = q_d0_.size() == couples_.size();  // none (a checkpoint of a migration's step): all computed, the same result
     std::size_t evaluated = 0;
 #pragma omp parallel for schedule(dynamic, 256) reduction(+ : evaluated) if (nq > 256)
     for (std::ptrdiff_t q = 0; q < nq; ++q) {
