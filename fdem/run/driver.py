@@ -394,9 +394,8 @@ class Run:
         total = sum(s.length(self.dt) or 0 for s in stages)
         bar = tqdm(total=total, unit="step", disable=(None if progress is None else not progress), desc="fdem", leave=False)
         # without the bar (a log): a line every few minutes, from the process that writes the run
-        talks = self.partition is None or self.partition.rank == 0
-        log = (StatusLog(self.status_seconds, label=self.status_label) if progress is False and talks and self.status_seconds is not None
-               else None)
+        log = (StatusLog(self.status_seconds, label=self.status_label) if progress is False and self.writes_output
+               and self.status_seconds is not None else None)
         first = int(resume["stage"]) if resume else 0
         try:
             for k in range(first, len(stages)):
@@ -480,11 +479,16 @@ class Run:
             folder.finish(summary)
         return summary
 
+    @property
+    def writes_output(self) -> bool:
+        """This process writes the run folder: one process, or rank 0 of an MPI run."""
+        return self.partition is None or self.partition.rank == 0
+
     def output_folder(self, out_dir) -> Path:
         """The folder this process writes a run into: out_dir; on an MPI rank other than 0 a
         scratch folder instead, the same one for the same out_dir (an experiment puts its own
         files beside the run's), removed when run() ends: rank 0 writes the results."""
-        if self.partition is None or self.partition.rank == 0:
+        if self.writes_output:
             return Path(out_dir)
         if str(out_dir) not in self._scratch:
             import tempfile

@@ -165,6 +165,7 @@ def bench_cohesive(particles: ParticleMesh, order: int, threads=(1, 2), steps: i
 
 # Kuhn's split of the unit cube into 6 tets around the diagonal 0-7 (corner c = x + 2y + 4z).
 KUHN_TETS = np.array([[0, 1, 3, 7], [0, 3, 2, 7], [0, 2, 6, 7], [0, 6, 4, 7], [0, 4, 5, 7], [0, 5, 1, 7]])
+CUBE_CORNERS = np.array([[(c >> 0) & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])  # corner c at (x, y, z)
 
 
 def loose_cubes(n_cubes: int, side: float = 0.01, seed: int = 3):
@@ -175,7 +176,7 @@ def loose_cubes(n_cubes: int, side: float = 0.01, seed: int = 3):
     ny = nx
     nz = int(math.ceil(n_cubes / (nx * ny)))
     pitch = 1.8 * side  # > sqrt(3) side: rotated cubes never overlap at the start
-    corner = np.array([[(c >> 0) & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], dtype=float) - 0.5
+    corner = CUBE_CORNERS - 0.5
     pts, cells, part = [], [], []
     for k in range(n_cubes):
         i, j, l = k % nx, (k // nx) % ny, k // (nx * ny)

@@ -79,7 +79,8 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     if comm.Get_rank() != 0:
         return None
     slowest = max(r["wall_s"] for r in ranks)
-    return {"ranks": comm.Get_size(), "checkpoint": None if checkpoint is None else str(checkpoint), "time_s": solver.time, "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
+    return {"ranks": comm.Get_size(), "checkpoint": None if checkpoint is None else str(checkpoint), "time_s": solver.time,
+            "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
             "n_cells": run.model.n_cells, "n_particles": int(run.particles.n_particles),
             "steps_per_s": steps / slowest, "per_rank": ranks}
 

@@ -17,7 +17,7 @@ from fdem.physics import bulk as model
 from fdem.physics import contact
 from fdem.physics.contact import CONTACT
 from fdem.physics.platens import PLATEN
-from fdem.tools.bench import KUHN_TETS
+from fdem.tools.bench import CUBE_CORNERS, KUHN_TETS
 
 MATERIAL = {"law": "neo-hookean", "E": 40e9, "nu": 0.2, "rho": 2700.0}  # the grains' defaults
 EDGE = 0.008  # sub-cube edge [m]: the demo triaxial's h
@@ -29,8 +29,7 @@ def kuhn_cube(n: int, a: float, jitter: float = 0.05, seed: int = 1):
     g = np.arange(n + 1)
     P = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T * a
     idx = lambda i, j, k: (i * (n + 1) + j) * (n + 1) + k
-    corner = np.array([[(c >> 0) & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])  # c = x + 2y + 4z
-    cells = [[idx(*(np.array(c0) + corner[v])) for v in tet] for c0 in np.ndindex(n, n, n) for tet in KUHN_TETS]
+    cells = [[idx(*(np.array(c0) + CUBE_CORNERS[v])) for v in tet] for c0 in np.ndindex(n, n, n) for tet in KUHN_TETS]
     inner = np.all((P > 0) & (P < n * a), axis=1)
     P = P + np.random.default_rng(seed).uniform(-jitter, jitter, P.shape) * a * inner[:, None]
     return P, np.array(cells)
