@@ -36,10 +36,18 @@ def kuhn_cube(n: int, a: float, jitter: float = 0.05, seed: int = 1):
 
 
 def main(argv) -> int:
-    f = float(argv[0])
-    n = int(argv[1]) if len(argv) > 1 else 3
-    rate = float(argv[2]) if len(argv) > 2 else 20.0
-    mu = float(argv[3]) if len(argv) > 3 else 0.5
+    try:
+        if not 1 <= len(argv) <= 4:
+            raise ValueError("give 1 to 4 arguments")
+        f = float(argv[0])
+        n = int(argv[1]) if len(argv) > 1 else 3
+        rate = float(argv[2]) if len(argv) > 2 else 20.0
+        mu = float(argv[3]) if len(argv) > 3 else 0.5
+        if not (f > 0 and n >= 1 and rate > 0 and mu >= 0):
+            raise ValueError("DT_FACTOR and STRAIN_RATE must be > 0, N_CUBES_PER_EDGE >= 1, MU >= 0")
+    except ValueError as e:
+        print(f"usage: python -m fdem.tools.loose_tets DT_FACTOR [N_CUBES_PER_EDGE] [STRAIN_RATE] [MU]: {e}", file=sys.stderr)
+        return 2
     P, cells = kuhn_cube(n, EDGE)
     pm = meshing.from_arrays(P, cells, np.arange(len(cells)))
     bm = model.build_bulk_model(pm, 1, MATERIAL, broken=True)
