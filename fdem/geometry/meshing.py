@@ -76,6 +76,9 @@ class ParticleMesh:
     physical_tags     (n_particles,) int32, gmsh physical-group tag of each particle
     caps_removed, caps_volume  boundary caps peeled off hull meshes (generate_polyhedra) and
                       their volume [m^3]
+    particle_ids      (n_particles,) int64: the sample's number of each particle, when the mesh
+                      holds some of a sample's particles (Sample.mesh(ids=...)); None: 0..n-1
+    sample_particles  the particles of that sample (0: the mesh holds them all)
     """
     mesh: object
     particle_of_cell: np.ndarray
@@ -84,10 +87,26 @@ class ParticleMesh:
     physical_tags: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     caps_removed: int = 0
     caps_volume: float = 0.0
+    particle_ids: np.ndarray | None = None
+    sample_particles: int = 0
 
     @property
     def n_cells(self) -> int:
         return int(self.particle_of_cell.shape[0])
+
+    @property
+    def ids(self) -> np.ndarray:
+        """The sample's number of each particle of the mesh."""
+        return np.arange(self.n_particles, dtype=np.int64) if self.particle_ids is None else self.particle_ids
+
+    @property
+    def n_whole(self) -> int:
+        """The particles of the whole sample (this mesh may hold some of them)."""
+        return self.sample_particles or self.n_particles
+
+    @property
+    def is_whole(self) -> bool:
+        return self.n_whole == self.n_particles
 
 
 # ---------------------------------------------------------------------------------------------
@@ -429,6 +448,11 @@ def _polyhedra_input(hulls, placements, h, order, h_relative):
     return hulls, checked
 
 
+# gmsh's 10-node tetrahedron (MSH format): nodes 4..9 on the edges (0,1), (1,2), (0,2), (0,3),
+# (2,3), (1,3) of the corner nodes 0..3
+_GMSH_TET10_EDGES = np.array([[0, 1], [1, 2], [0, 2], [0, 3], [2, 3], [1, 3]])
+
+
 def _mesh_hull(gmsh, hull, size, order, cap_ratio=0.0):
     """Mesh ``hull`` in its body frame in the current (empty) gmsh model with the geo kernel:
     one point per vertex (element size ``size``), one line per edge shared by its two
@@ -463,6 +487,13 @@ def _mesh_hull(gmsh, hull, size, order, cap_ratio=0.0):
     order_of = np.argsort(tags)
     index = order_of[np.searchsorted(tags, nodes, sorter=order_of)]
     X, cells = coords.reshape(-1, 3), index.reshape(-1, 4 if order == 1 else 10)
+    if order == 2:
+        # the faces are flat, so the edge nodes are the edges' midpoints: placed here exactly.
+        # gmsh's are off by ~1e-14 m, and differently after another mesh in the same process
+        # (a P2 mesh after a P1 one: 2 nodes of the tiny sample moved by 1.7e-18 m); a subset
+        # of the particles must mesh bitwise as in the whole sample (fdem.parallel.blocks)
+        X = X.copy()
+        X[cells[:, 4:]] = 0.5 * (X[cells[:, _GMSH_TET10_EDGES[:, 0]]] + X[cells[:, _GMSH_TET10_EDGES[:, 1]]])
     if cap_ratio <= 0:
         return X, cells, Removed(0, 0.0)
     return peel_boundary_caps(X, cells, cap_ratio, HULL_CAP_VOLUME)

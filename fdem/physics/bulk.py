@@ -69,6 +69,9 @@ class BulkModel(Term):
     material: dict
     omega2_elements: np.ndarray  # (n_cells,) largest eigenvalue of M_e^-1 K_e [1/s^2]
     bulk_viscosity: float  # b1
+    # where its particles sit in the whole sample's numbering (fdem.parallel.blocks), when
+    # build_breakable_model could tell (a mesh numbered particle by particle); else None
+    numbering: object = None
 
     @property
     def n_cells(self) -> int:
@@ -149,10 +152,10 @@ def _viscosity(model: BulkModel) -> np.ndarray:
     return model.bulk_viscosity * m["rho"] * dilatational_wave_speed(m["E"], m["nu"], m["rho"]) * model.element_length()
 
 
-def _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity) -> BulkModel:
+def _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity, numbering=None) -> BulkModel:
     bulk = _block(layout, layout.cell_nodes, material)
     omega2 = bulk.element_omega2(np.ascontiguousarray(element_mass))
-    model = BulkModel(particles, layout, mass, element_mass, bulk, material, omega2, bulk_viscosity)
+    model = BulkModel(particles, layout, mass, element_mass, bulk, material, omega2, bulk_viscosity, numbering)
     if bulk_viscosity > 0:
         bulk.set_viscosity(_viscosity(model))
     return model
@@ -169,7 +172,7 @@ def with_extra_nodes(model: BulkModel, X_extra: np.ndarray, mass_extra: np.ndarr
     layout = dolfinx_backend.NodeLayout(V=lay.V, degree=lay.degree, broken=lay.broken, X=np.ascontiguousarray(np.vstack([lay.X, X_extra])),
                                         cell_nodes=lay.cell_nodes, n_nodes=int(lay.n_nodes + len(X_extra)))
     mass = np.concatenate([model.mass, mass_extra])
-    return _bulk_on_layout(model.particles, layout, mass, model.element_mass, model.material, model.bulk_viscosity)
+    return _bulk_on_layout(model.particles, layout, mass, model.element_mass, model.material, model.bulk_viscosity, model.numbering)
 
 
 def _check_extra(X_extra, mass_extra):
@@ -211,7 +214,7 @@ def merge_node_pairs(layout: dolfinx_backend.NodeLayout, pairs: np.ndarray):
 
 
 def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, cohesive_params: dict,
-                          seed: int = 0, bulk_viscosity: float = 0.0, keep=None, extra_nodes=None):
+                          seed: int = 0, bulk_viscosity: float = 0.0, keep=None, extra_nodes=None, gather=None):
     """Bulk elements and CIEs: a CIE on every interior facet of every breakable particle
     (``cohesive_params['breakable']``, see fdem.physics.cohesive.breakable_particles); the facets of
     unbreakable particles are merged back (continuous space inside those particles). ``keep``
@@ -219,18 +222,31 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     the CIEs, which are then merged too (e.g. a column with CIEs on chosen planes only).
 
     Returns (BulkModel, CohesiveModel). l_e of Eq. (4)-(5) is the mean element size of the
-    breakable particles' tets (fdem.physics.cohesive.mean_element_size) unless cohesive.l_e > 0.
+    breakable particles' tets (ParticleBlocks.mean_element_size) unless cohesive.l_e > 0.
     ``extra_nodes`` = (X (k, 3), mass (k,)): nodes of no bulk cell appended after the particles'
     (the membrane of the triaxial test), in the layout of the bulk and of the CIEs alike.
     ``cohesive.numbering``: the CIEs sorted by their cells ("cell": the solver's gather then reads nearby force slots, 1.6x faster
     per CIE at 100k P1 tets: docs/performance.md, "Cohesive interface elements") or in dolfinx's facet order ("facet"). Either way each
     facet gets the strength it is drawn in facet order: the two differ in the order of the sums.
+
+    ``particles`` may hold some of a sample's particles (Sample.mesh(ids=...): an MPI rank's own).
+    ``gather`` (callable (ids, ParticleBlocks of this model's particles) -> the whole sample's
+    ParticleBlocks, e.g. ParticleBlocks.gather over the ranks) then tells it the rest: its l_e
+    and its CIEs' strengths are those of the whole sample's model, and model.numbering places it
+    in the whole model's numbering (fdem.parallel.blocks). Without it the mesh must be the whole
+    sample.
     """
+    from fdem.parallel.blocks import LocalNumbering, ParticleBlocks, edge_length_sums, particle_counts
     from fdem.physics import cohesive as cohesive_mod
 
+    ids = particles.ids
+    if gather is None and not particles.is_whole:
+        raise ConfigError(f"build_breakable_model: the mesh holds {particles.n_particles} of the sample's {particles.n_whole} "
+                          "particles; pass gather= to place them in the whole model")
     dg = _node_layout(particles, degree, True)
     tables = dolfinx_backend.facet_tables(particles.mesh, dg, particles.particle_of_cell)
-    breakable = cohesive_mod.breakable_particles(cohesive_params["breakable"], particles.n_particles)
+    breakable_whole = cohesive_mod.breakable_particles(cohesive_params["breakable"], particles.n_whole)
+    breakable = breakable_whole[ids]
     on = breakable[tables.cie_particle]
     if keep is not None:
         on = on & np.asarray(keep(tables), dtype=bool)
@@ -242,16 +258,33 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
         pairs = np.stack([tables.cie_nodes[~on, 0].ravel(), tables.cie_nodes[~on, 1].ravel()], axis=1)
         layout, new = merge_node_pairs(dg, pairs)
         mass = np.bincount(new, weights=mass_dg, minlength=layout.n_nodes)
+    idx = np.flatnonzero(on)  # the CIEs' facets, in facet order
+    edge_sum = edge_length_sums(layout.X, layout.cell_nodes, particles.particle_of_cell, particles.n_particles)
+    try:
+        counts = particle_counts(particles.particle_of_cell, layout.cell_nodes, tables.cie_particle[idx], tables.ext_particle,
+                                 particles.n_particles)
+    except ValueError as e:
+        if gather is not None:
+            raise ConfigError(f"build_breakable_model: {e}: its particles cannot be placed in the whole model") from None
+        counts = None  # a mesh not numbered particle by particle (a file's conformal particles): one process only
+    cells = np.bincount(particles.particle_of_cell, minlength=particles.n_particles)
+    part = ParticleBlocks(np.column_stack([cells, np.zeros((len(cells), 3), dtype=np.int64)]) if counts is None else counts, edge_sum)
+    whole = part if gather is None else gather(ids, part)
+    numbering = None if counts is None else LocalNumbering(ids, whole)
     if extra_nodes is not None:
         X_extra, mass_extra = _check_extra(*extra_nodes)
         layout = dolfinx_backend.NodeLayout(V=layout.V, degree=layout.degree, broken=layout.broken,
                                             X=np.ascontiguousarray(np.vstack([layout.X, X_extra])), cell_nodes=layout.cell_nodes,
                                             n_nodes=int(layout.n_nodes + len(X_extra)))
         mass = np.concatenate([mass, mass_extra])
-    bulk_model = _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity)
-    cells_b = np.flatnonzero(breakable[particles.particle_of_cell])
-    l_e = cohesive_mod.mean_element_size(layout.X, layout.cell_nodes, cells_b if len(cells_b) else None)
-    idx = np.flatnonzero(on)
+    bulk_model = _bulk_on_layout(particles, layout, mass, element_mass, material, bulk_viscosity, numbering)
+    try:
+        l_e = whole.mean_element_size(breakable_whole)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    # each CIE takes the strength drawn for its facet's place among the whole model's CIE
+    # facets in facet order, whatever the numbering and whichever ranks hold the particles
+    draw = np.arange(len(idx)) if numbering is None else numbering.global_indices("cies")
     perm = np.arange(len(idx))
     if cohesive_params["numbering"] == "cell":
         perm = np.lexsort((tables.cie_cells[idx, 1], tables.cie_cells[idx, 0]))
@@ -259,7 +292,7 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
         raise ConfigError(f"cohesive.numbering must be 'facet' or 'cell', got {cohesive_params['numbering']!r}")
     idx = idx[perm]
     cie = cohesive_mod.build_cohesive(layout.X, new[tables.cie_nodes[idx]], tables.cie_cells[idx], material,
-                                      cohesive_params, seed, l_e, draw_index=perm)
+                                      cohesive_params, seed, l_e, draw_index=draw[perm], n_draws=len(idx) if numbering is None else whole.total("cies"))
     cie.local_facets = np.ascontiguousarray(tables.cie_local_facet[idx])
     return bulk_model, cie
 
@@ -318,7 +351,8 @@ def with_mass_scaling(model: BulkModel, omega2_cap: float) -> tuple[BulkModel, f
     mass = model.mass.copy()
     np.add.at(mass, model.layout.cell_nodes, element_mass - model.element_mass)
     added = float(mass.sum() - model.mass.sum()) / float(model.mass.sum())
-    return _bulk_on_layout(model.particles, model.layout, mass, element_mass, model.material, model.bulk_viscosity), added
+    return (_bulk_on_layout(model.particles, model.layout, mass, element_mass, model.material, model.bulk_viscosity, model.numbering),
+            added)
 
 
 def with_mass_scaling_above(model: BulkModel, quantile: float) -> tuple[BulkModel, float]:

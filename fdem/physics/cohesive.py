@@ -278,7 +278,7 @@ class CohesiveModel(Term):
 
 
 def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, material: dict,
-                   params: dict, seed: int, l_e: float, draw_index=None) -> CohesiveModel:
+                   params: dict, seed: int, l_e: float, draw_index=None, n_draws: int | None = None) -> CohesiveModel:
     """CIEs on the facets ``cie_nodes`` (n, 2, 3|6) of a node layout with reference positions X.
 
     ``params`` is the config section ``cohesive`` (COHESIVE); ``l_e`` the element
@@ -288,7 +288,9 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
     paper's relation c = (f_c/f_t) f_t (1 - sin phi_i) / (2 cos phi_i) per CIE (so it scales
     with f_t) unless ``c`` > 0 sets one value for all; G_IC, G_IIC the same for all CIEs.
     ``draw_index`` (n,): CIE i takes the draw_index[i]-th strength drawn (the CIEs renumbered
-    after the draw keep their facets' strengths); default: the CIEs' own order.
+    after the draw keep their facets' strengths; the CIEs of some particles of a model take
+    those of their places in the whole model); default: the CIEs' own order. ``n_draws``: the
+    strengths drawn (the whole model's CIEs; default n).
     """
     if params["l_e"] > 0:
         l_e = params["l_e"]
@@ -300,7 +302,7 @@ def build_cohesive(X: np.ndarray, cie_nodes: np.ndarray, cie_cells: np.ndarray, 
         centroids = np.asarray(X)[np.asarray(cie_nodes)[:, 0, :3]].mean(axis=1)
         ft = lognormal_field(centroids, params["ft_mean"], params["ft_cov"], params["correlation_length"], seed)
     else:
-        ft = sample_strengths(params["ft_mean"], params["ft_cov"], n, seed)
+        ft = sample_strengths(params["ft_mean"], params["ft_cov"], n if n_draws is None else int(n_draws), seed)
         if draw_index is not None:
             ft = np.ascontiguousarray(ft[np.asarray(draw_index, dtype=np.int64)])
     phi_i = math.radians(params["phi_i_deg"])

@@ -72,17 +72,25 @@ class Sample:
     def placed(self, i: int):
         return self.hulls[i].placed(self.rotations[i], self.translations[i])
 
-    def mesh(self, h: float, order: int = 1, h_relative: bool = False, msh_path=None, cap_ratio: float = 0.0):
+    def mesh(self, h: float, order: int = 1, h_relative: bool = False, msh_path=None, cap_ratio: float = 0.0, ids=None):
         """The particles meshed at element size h (absolute [m], or a fraction of each d_eq)
         and order 1 or 2, placed where the packing left them (fdem.geometry.meshing; cap_ratio >
-        0 peels the thin boundary caps off, see generate_polyhedra)."""
+        0 peels the thin boundary caps off, see generate_polyhedra). ids (increasing): only
+        these particles (local particle k = ids[k], in mesh.particle_ids), numbered as the whole
+        sample's mesh numbers them, shifted (fdem.parallel.blocks); None: all."""
         from fdem.geometry.meshing import generate_polyhedra
+        from fdem.parallel.blocks import check_ids
 
         try:
-            return generate_polyhedra(self.hulls, self.placements, h, order=order, h_relative=h_relative, msh_path=msh_path,
-                                      cap_ratio=cap_ratio)
+            sel = np.arange(len(self), dtype=np.int64) if ids is None else check_ids(ids, len(self))
+            if sel.size == 0:
+                raise ValueError("no particles to mesh (ids is empty)")
+            mesh = generate_polyhedra([self.hulls[i] for i in sel], [self.placements[i] for i in sel], h, order=order,
+                                      h_relative=h_relative, msh_path=msh_path, cap_ratio=cap_ratio)
         except ValueError as e:
             raise ConfigError(f"sample mesh: {e}") from None
+        mesh.particle_ids, mesh.sample_particles = sel, len(self)
+        return mesh
 
     def largest_overlap(self, neighbours_within: float = 0.0) -> float:
         """The largest overlap depth between placed hulls, and of a hull beyond the wall or the

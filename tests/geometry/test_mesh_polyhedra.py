@@ -126,3 +126,19 @@ def test_the_same_hulls_give_the_same_mesh_to_the_last_bit_on_every_call():
     s = sample_mod.load(Path(__file__).resolve().parents[1] / "data" / "tiny_sample")
     x = [np.asarray(meshing.generate_polyhedra(s.hulls, s.placements, 0.008).mesh.geometry.x) for _ in range(3)]
     assert np.array_equal(x[0], x[1]) and np.array_equal(x[1], x[2])
+
+
+def test_p2_edge_nodes_are_the_exact_midpoints_whatever_was_meshed_before():
+    """The P2 edge nodes of the flat-faced hulls are placed at their edges' midpoints (gmsh's are
+    off by ~1e-14 m, and a P2 mesh made after a P1 one in the same process moved 2 nodes by
+    1.7e-18 m): the tiny sample's P2 mesh is bitwise the same before and after a P1 mesh."""
+    s = sample_mod.load(Path(__file__).resolve().parents[1] / "data" / "tiny_sample")
+    first = meshing.generate_polyhedra(s.hulls, s.placements, 0.008, 2)
+    meshing.generate_polyhedra(s.hulls, s.placements, 0.008, 1)
+    again = meshing.generate_polyhedra(s.hulls, s.placements, 0.008, 2)
+    assert np.array_equal(first.mesh.geometry.x, again.mesh.geometry.x)
+    lay = B.node_layout(first.mesh, 2, broken=True)
+    x = lay.X[lay.cell_nodes]  # basix order: edges [[2,3],[1,3],[1,2],[0,3],[0,2],[0,1]] after the vertices
+    for k, (a, b) in enumerate([[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]]):
+        # exact in the body frame; the placement x = R X + t rounds (measured 9.7e-17 m)
+        assert np.abs(x[:, 4 + k] - 0.5 * (x[:, a] + x[:, b])).max() < 5e-16  # gmsh's: 1.6e-14
