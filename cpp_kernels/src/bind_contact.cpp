@@ -44,14 +44,20 @@ void bind_contact(py::module_ m) {
       .def(py::init(&make_contact), py::arg("X"), py::arg("cells"), py::arg("vertices"), py::arg("particle"), py::arg("ext_cells"),
            py::arg("ext_faces"), py::arg("cie_cells"), py::arg("params"))
       .def("copy", [](const contact::Driver& d) { return std::make_shared<contact::Driver>(d); }, "an independent copy (same state)")
-      .def("set_partition", [](contact::Driver& d, const parallel::Communicator& c, carray<std::int32_t> particle_owner, carray<std::int32_t> cie_global) {
-            d.set_partition(c, particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size());
-          }, py::arg("comm"), py::arg("particle_owner"), py::arg("cie_global"),
-           "distribute over the ranks of comm (docs/parallel.md): the rank of each particle, this rank's CIEs in the topology's numbering")
-      .def("repartition", [](contact::Driver& d, carray<std::int32_t> particle_owner, carray<std::int32_t> cie_global) {
-            d.repartition(particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size());
-          }, py::arg("particle_owner"), py::arg("cie_global"),
+      .def("set_partition", [](contact::Driver& d, const parallel::Communicator& c, carray<std::int32_t> particle_owner, carray<std::int32_t> cie_global,
+                               carray<std::int32_t> cie_place) {
+            d.set_partition(c, particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size(), cie_place.size() ? cie_place.data() : nullptr, cie_place.size());
+          }, py::arg("comm"), py::arg("particle_owner"), py::arg("cie_global"), py::arg("cie_place"),
+           "distribute over the ranks of comm (docs/parallel.md): the rank of each particle, this rank's CIEs in the topology's numbering, "
+           "the place of every topology CIE among its owner's")
+      .def("repartition", [](contact::Driver& d, carray<std::int32_t> particle_owner, carray<std::int32_t> cie_global, carray<std::int32_t> cie_place) {
+            d.repartition(particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size(), cie_place.size() ? cie_place.data() : nullptr, cie_place.size());
+          }, py::arg("particle_owner"), py::arg("cie_global"), py::arg("cie_place"),
            "MPI migration (docs/parallel.md): the particles' new ranks and this rank's CIEs now; then merge_couples, attach_cohesive")
+      .def("set_global_numbers", [](contact::Driver& d, carray<std::int32_t> nodes, carray<std::int32_t> elements) {
+            d.set_global_numbers(nodes.data(), nodes.size(), elements.data(), elements.size());
+          }, py::arg("nodes"), py::arg("elements"),
+           "the whole model's numbers of this model's nodes and contact elements (increasing), by which the ranks name what they exchange")
       .def("couple_records", [](const contact::Driver& d) {
             const std::vector<std::uint8_t> b = d.couple_records();
             return py::bytes(reinterpret_cast<const char*>(b.data()), b.size());
@@ -91,6 +97,7 @@ void bind_contact(py::module_ m) {
             return f;
           }, "contact forces on the nodes of the last update, (n_nodes, 3)")
       .def_property_readonly("n_elements", [](const contact::Driver& d) { return d.topo.n_elems; })
+      .def_property_readonly("n_nodes", [](const contact::Driver& d) { return d.topo.n_nodes; })
       .def_property_readonly("n_active", [](const contact::Driver& d) { return d.topo.active.size(); })
       .def_property_readonly("n_platens", [](const contact::Driver& d) { return d.platens.size(); })
       .def_property_readonly("eps_p", [](const contact::Driver& d) { return d.params.eps_p; })

@@ -131,7 +131,11 @@ class ContactModel(Term):
         particles, on ghost copies of the others near them (contact::Driver::set_partition)."""
         coh = partition.cohesive
         cie_global = coh.global_index if coh is not None and coh.global_index is not None else np.zeros(0, dtype=np.int32)
-        self.driver.set_partition(partition.kernel, partition.owner, np.ascontiguousarray(cie_global, dtype=np.int32))
+        # the ranks name the nodes and elements they exchange by the whole model's numbers: this
+        # model is the whole one (docs/parallel.md, "Distributing the memory")
+        self.driver.set_global_numbers(np.arange(self.driver.n_nodes, dtype=np.int32), np.arange(self.driver.n_elements, dtype=np.int32))
+        self.driver.set_partition(partition.kernel, partition.owner, np.ascontiguousarray(cie_global, dtype=np.int32),
+                                  cie_places(partition))
         if coh is not None and coh.n_cie:
             self.driver.attach_cohesive(coh.elements)
         return self
@@ -143,7 +147,7 @@ class ContactModel(Term):
         parts = new.comm.allgather(self.driver.couple_records())
         coh = new.cohesive
         cie_global = coh.global_index if coh is not None and coh.global_index is not None else np.zeros(0, dtype=np.int32)
-        self.driver.repartition(new.owner, np.ascontiguousarray(cie_global, dtype=np.int32))
+        self.driver.repartition(new.owner, np.ascontiguousarray(cie_global, dtype=np.int32), cie_places(new))
         self.driver.merge_couples(parts)
         if coh is not None and coh.n_cie:
             self.driver.attach_cohesive(coh.elements)
@@ -178,6 +182,17 @@ class ContactModel(Term):
         names = ", ".join(p.name for p in self.platens.items) if self.platens and self.platens.items else "none"
         return (f"{self.driver.n_active} contact elements (eps_p = {self.eps_p:.3e} Pa, buffer = {self.buffer:.3e} m), "
                 f"platens: {names}")
+
+
+def cie_places(partition) -> np.ndarray:
+    """(n_cie,) int32: the place of every CIE of the model among its owner rank's CIEs (in
+    their order: increasing), where the owner's flags of it arrive at a search."""
+    owner = partition.cell_owner[partition.cie_cells[:, 0]] if len(partition.cie_cells) else np.zeros(0, dtype=np.int32)
+    order = np.argsort(owner, kind="stable")
+    first = np.searchsorted(owner[order], np.arange(partition.size))
+    place = np.empty(len(owner), dtype=np.int32)
+    place[order] = np.arange(len(owner)) - first[owner[order]]
+    return place
 
 
 def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | None = None, cohesive=None,

@@ -135,8 +135,14 @@ def test_particles_that_migrate_to_the_other_rank_continue_as_in_one_process_bit
     """The press of the tiny sample; every 500 steps every particle moves to the other rank with
     its state (Run.migrate: node positions and velocities, CIE damage and energies, friction
     springs of its contact couples). A migration makes the contact search anew; the one process
-    searches at the same steps (Term.resplit), and the two runs stay the same to the bit."""
+    searches at the same steps (Term.resplit), and the two runs stay the same to the bit; also
+    when the ranks name the nodes and elements they exchange (ghost nodes, the nodes sent at a
+    search, the couple records) by other numbers than their model's, as models of some of the
+    particles will (contact::Driver::set_global_numbers)."""
     one, two = run_tiny(tmp_path, 1, "migrate", 1500), run_tiny(tmp_path, 2, "migrate", 1500)
+    renumbered = run_tiny(tmp_path, 2, "migrate-renumbered", 1500)
+    np.testing.assert_array_equal(renumbered["x"], one["x"])
+    np.testing.assert_array_equal(renumbered["history"], two["history"])
     assert int(two["migrations"][0]) == 3 and int(one["migrations"][0]) == 0
     owners = two["owners"]
     assert np.all(owners[1:] != owners[:-1])  # every particle changed rank at every migration

@@ -16,6 +16,9 @@ restart-migrated  as restart, the particles moved to the next rank before the ch
          restored run (built with the first split) takes the split the checkpoint was written on
 sets     pressed by prescribed node sets instead of platens (`[boundary]`: the nodes within 3 mm
          of the bottom held, those within 3 mm of the top moving down at 3 m/s)
+migrate-renumbered  as migrate, the ranks naming the nodes and contact elements they exchange
+         by other numbers than the model's (3 n + 1, 2 e + 5: as models of some of the particles
+         would), the same on every rank
 
 Rank 0 writes OUT.npz: the history, the final node positions (the whole model, gathered), the
 total momentum at every history row, the ghost nodes of rank 0. Used by
@@ -96,9 +99,12 @@ def main(out: str, mode: str, steps: int) -> None:
     comm = MPI.COMM_WORLD
     if mode in ("restart", "restart-migrated"):
         return restart(out, steps, comm, migrated=mode == "restart-migrated")
-    run = build("press" if mode == "migrate" else mode, comm)
+    run = build("press" if mode.startswith("migrate") else mode, comm)
     owners = []
-    if mode == "migrate":  # the run's migration action (one process: its searches), every particle moving
+    if mode == "migrate-renumbered" and run.partition is not None:
+        d = run.contact.driver
+        d.set_global_numbers(3 * np.arange(d.n_nodes, dtype=np.int32) + 1, 2 * np.arange(d.n_elements, dtype=np.int32) + 5)
+    if mode.startswith("migrate"):  # the run's migration action (one process: its searches), every particle moving
         run.migrate_every = max(steps // 3, 1)
         if run.partition is not None:
             run.rebalance = lambda: (owners.append(run.partition.owner.copy()), run.migrate(next_rank(run)))

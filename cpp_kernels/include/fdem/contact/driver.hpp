@@ -45,6 +45,7 @@
 #include "fdem/contact/topology.hpp"
 #include "fdem/contact/friction.hpp"
 #include "fdem/parallel/communicator.hpp"
+#include "fdem/parallel/global_ids.hpp"
 #include "fdem/parallel/halo.hpp"
 
 namespace fdem {
@@ -109,6 +110,8 @@ class Driver : public core::ForceTerm {
     p.validate();
     params = p;
     topo.setup(n_nodes, X, cells, nn, n_cells, vertex_ids, particle, ext_cells, ext_faces, n_ext, cie_cells, n_cie);
+    node_ids_ = parallel::GlobalIds::identity(topo.n_nodes);
+    elem_ids_ = parallel::GlobalIds::identity(topo.n_elems);
     x_ref_.assign(X, X + 3 * n_nodes);
     bp_ = BroadPhase(p.buffer);
     kface_.resize(static_cast<std::size_t>(topo.n_elems));
@@ -138,13 +141,16 @@ class Driver : public core::ForceTerm {
   /// Every rank keeps the whole topology; it computes the couples with an element of its own
   /// and books their energies once (the couple's first element's rank). From then on update()
   /// is collective. A one-rank communicator changes nothing.
+  /// cie_place[k] (topology CIE k; nullptr: the whole model's CIEs, each rank's in increasing
+  /// order) = its place among its owner's cohesive CIEs, whose flags the owner sends at a search.
   void set_partition(const parallel::Communicator& c, const std::int32_t* particle_owner, std::ptrdiff_t n_particles,
-                     const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
+                     const std::int32_t* cie_global, std::ptrdiff_t n_cie_local, const std::int32_t* cie_place = nullptr,
+                     std::ptrdiff_t n_place = 0) {
     if (c.serial()) return;
     check_owners(particle_owner, n_particles, c);
     comm_ = c;
     distributed_ = true;
-    assign_owners(particle_owner, cie_global, n_cie_local);
+    assign_owners(particle_owner, cie_global, n_cie_local, cie_place, n_place);
     removed_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
     softened_all_.assign(static_cast<std::size_t>(topo.n_cie), 0);
     dirty_ = true;
@@ -152,10 +158,11 @@ class Driver : public core::ForceTerm {
   /// A migration (docs/parallel.md, "Migration"): the particles' ranks are now particle_owner,
   /// this rank's CIEs cie_global (attach_cohesive then takes the new ones). The CIE flags of the
   /// last search are kept; the couples are those of merge_couples; the next update searches.
-  void repartition(const std::int32_t* particle_owner, std::ptrdiff_t n_particles, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
+  void repartition(const std::int32_t* particle_owner, std::ptrdiff_t n_particles, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local,
+                   const std::int32_t* cie_place = nullptr, std::ptrdiff_t n_place = 0) {
     if (!distributed_) throw std::logic_error("contact: repartition of a driver that is not distributed (set_partition first)");
     check_owners(particle_owner, n_particles, comm_);
-    assign_owners(particle_owner, cie_global, n_cie_local);
+    assign_owners(particle_owner, cie_global, n_cie_local, cie_place, n_place);
     cie_.reset();
     dirty_ = true;
   }
@@ -163,9 +170,13 @@ class Driver : public core::ForceTerm {
   /// merge_couples on the ranks of a migration.
   std::vector<std::uint8_t> couple_records() const {
     core::Archive a;
-    a.put(pairs_);
+    std::vector<CandidatePair> p(pairs_);  // named by global element numbers: the ranks' models differ
+    for (CandidatePair& q : p) q = {elem_ids_.global(q.i), elem_ids_.global(q.j)};
+    std::vector<PlatenPair> pp(ppairs_);
+    for (PlatenPair& q : pp) q.elem = elem_ids_.global(q.elem);
+    a.put(p);
     save_states(a, fric_);
-    a.put(ppairs_);
+    a.put(pp);
     save_states(a, pfric_);
     return std::move(a.bytes);
   }
@@ -185,10 +196,19 @@ class Driver : public core::ForceTerm {
       a.get(pp);
       load_states(a, pf);
       if (!a.done() || f.size() != p.size() || pf.size() != pp.size()) throw std::invalid_argument("contact: malformed couple records");
-      for (std::size_t q = 0; q < p.size(); ++q)
-        if (owned(p[q].i) || owned(p[q].j)) tt.emplace_back(p[q], f[q]);
-      for (std::size_t q = 0; q < pp.size(); ++q)
-        if (owned(pp[q].elem)) tp.emplace_back(pp[q], pf[q]);
+      for (std::size_t q = 0; q < p.size(); ++q) {
+        const CandidatePair c{elem_ids_.local(p[q].i), elem_ids_.local(p[q].j)};
+        const bool mine = (c.i >= 0 && owned(c.i)) || (c.j >= 0 && owned(c.j));
+        if (!mine) continue;
+        if (c.i < 0 || c.j < 0)
+          throw std::runtime_error("contact: a couple of element " + std::to_string(c.i < 0 ? p[q].i : p[q].j) + " with this rank's " +
+                                   "element came to a rank whose model does not hold it");
+        tt.emplace_back(c, f[q]);
+      }
+      for (std::size_t q = 0; q < pp.size(); ++q) {
+        const std::int32_t e = elem_ids_.local(pp[q].elem);
+        if (e >= 0 && owned(e)) tp.emplace_back(PlatenPair{pp[q].platen, e}, pf[q]);
+      }
     }
     auto by_key = [](const auto& a, const auto& b) { return a.first < b.first; };
     auto same = [](const auto& a, const auto& b) { return a.first == b.first; };
@@ -220,7 +240,8 @@ class Driver : public core::ForceTerm {
     for (std::ptrdiff_t p = 0; p < n_particles; ++p)
       if (particle_owner[p] < 0 || particle_owner[p] >= c.size()) throw std::invalid_argument("contact: particle " + std::to_string(p) + " has no rank of the communicator");
   }
-  void assign_owners(const std::int32_t* particle_owner, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local) {
+  void assign_owners(const std::int32_t* particle_owner, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local,
+                     const std::int32_t* cie_place, std::ptrdiff_t n_place) {
     elem_owner_.resize(static_cast<std::size_t>(topo.n_elems));
     for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
       elem_owner_[static_cast<std::size_t>(e)] = particle_owner[topo.particle[static_cast<std::size_t>(topo.cell_of(static_cast<std::int32_t>(e)))]];
@@ -231,9 +252,31 @@ class Driver : public core::ForceTerm {
     for (std::size_t k = 0; k < cie_global_.size(); ++k)
       if (cie_global_[k] < 0 || cie_global_[k] >= topo.n_cie || cie_owner_[static_cast<std::size_t>(cie_global_[k])] != comm_.rank() || (k > 0 && cie_global_[k] <= cie_global_[k - 1]))
         throw std::invalid_argument("contact: cie_global must list this rank's CIEs of the topology, increasing");
+    cie_place_.clear();
+    if (cie_place) {
+      if (n_place != topo.n_cie) throw std::invalid_argument("contact: cie_place must give one place per topology CIE");
+      std::vector<std::vector<std::uint8_t>> seen(static_cast<std::size_t>(comm_.size()));
+      for (std::ptrdiff_t k = 0; k < n_place; ++k) {
+        auto& s = seen[static_cast<std::size_t>(cie_owner_[static_cast<std::size_t>(k)])];
+        const std::int32_t q = cie_place[k];
+        if (q < 0) throw std::invalid_argument("contact: cie_place must be non-negative");
+        if (static_cast<std::size_t>(q) >= s.size()) s.resize(static_cast<std::size_t>(q) + 1, 0);
+        if (s[static_cast<std::size_t>(q)]++) throw std::invalid_argument("contact: two CIEs of one rank have the same cie_place");
+      }
+      cie_place_.assign(cie_place, cie_place + n_place);
+    }
   }
 
  public:
+  /// The whole model's numbers of this model's nodes and contact elements (increasing: a model
+  /// of some of the particles, in their order), by which the ranks name what they exchange.
+  /// Until called (or with n = 0): the identity, this model is the whole one.
+  void set_global_numbers(const std::int32_t* node_global, std::ptrdiff_t n_nodes, const std::int32_t* elem_global, std::ptrdiff_t n_elems) {
+    if (n_nodes != 0 && n_nodes != topo.n_nodes) throw std::invalid_argument("contact: one global number per node, " + std::to_string(topo.n_nodes));
+    if (n_elems != 0 && n_elems != topo.n_elems) throw std::invalid_argument("contact: one global number per element, " + std::to_string(topo.n_elems));
+    node_ids_ = n_nodes ? parallel::GlobalIds::table(node_global, n_nodes, "contact nodes") : parallel::GlobalIds::identity(topo.n_nodes);
+    elem_ids_ = n_elems ? parallel::GlobalIds::table(elem_global, n_elems, "contact elements") : parallel::GlobalIds::identity(topo.n_elems);
+  }
   bool distributed() const { return distributed_; }
   int rank() const { return comm_.rank(); }
   std::size_t n_ghost_nodes() const { return halo_.n_ghost(); }
@@ -641,6 +684,8 @@ class Driver : public core::ForceTerm {
   bool distributed_ = false;
   std::vector<std::int32_t> elem_owner_;               // [elem] rank
   std::vector<std::int32_t> cie_owner_, cie_global_;   // [cie] rank; [this rank's CIE] topology CIE
+  std::vector<std::int32_t> cie_place_;                // [cie] place among its owner's flags (empty: increasing order)
+  parallel::GlobalIds node_ids_, elem_ids_;            // the whole model's numbers (set_global_numbers)
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
   double own_box_[6] = {0, 0, 0, 0, 0, 0};                // box of this rank's active elements at the last search
   std::vector<std::uint32_t> fresh_;                      // [node] stamp of the search that last received it
@@ -670,8 +715,13 @@ class Driver : public core::ForceTerm {
       const std::vector<std::uint8_t> fa = comm_.allgatherv(flags, &counts);
       std::vector<std::size_t> next(static_cast<std::size_t>(size), 0);
       for (int r = 1; r < size; ++r) next[static_cast<std::size_t>(r)] = next[static_cast<std::size_t>(r) - 1] + static_cast<std::size_t>(counts[static_cast<std::size_t>(r) - 1]);
-      for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k) {  // each rank's CIEs arrive in increasing order
-        const std::uint8_t f = fa[next[static_cast<std::size_t>(cie_owner_[static_cast<std::size_t>(k)])]++];
+      std::vector<std::size_t> first(next);
+      for (std::ptrdiff_t k = 0; k < topo.n_cie; ++k) {  // by place, or each rank's CIEs in increasing order
+        const std::size_t r = static_cast<std::size_t>(cie_owner_[static_cast<std::size_t>(k)]);
+        const std::size_t at = cie_place_.empty() ? next[r]++ : first[r] + static_cast<std::size_t>(cie_place_[static_cast<std::size_t>(k)]);
+        if (!cie_place_.empty() && static_cast<std::size_t>(cie_place_[static_cast<std::size_t>(k)]) >= static_cast<std::size_t>(counts[r]))
+          throw std::runtime_error("contact: rank " + std::to_string(r) + " sent fewer CIE flags than the places of its CIEs here");
+        const std::uint8_t f = fa[at];
         removed_all_[static_cast<std::size_t>(k)] = f & 1;
         softened_all_[static_cast<std::size_t>(k)] = (f >> 1) & 1;
       }
@@ -712,6 +762,7 @@ class Driver : public core::ForceTerm {
       for (std::int32_t n : out)
         for (const double* src : {x, v})
           for (int d = 0; d < 3; ++d) vals[static_cast<std::size_t>(r)].push_back(src[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+      for (std::int32_t& n : out) n = node_ids_.global(n);  // named by the whole model's numbers
     }
     const std::vector<std::vector<std::int32_t>> in_ids = comm_.alltoallv(ids);
     const std::vector<std::vector<double>> in_vals = comm_.alltoallv(vals);
@@ -721,7 +772,11 @@ class Driver : public core::ForceTerm {
       if (r == me) continue;
       const auto& ni = in_ids[static_cast<std::size_t>(r)];
       const double* b = in_vals[static_cast<std::size_t>(r)].data();
-      for (std::int32_t n : ni) {
+      for (const std::int32_t g : ni) {
+        const std::int32_t n = node_ids_.local(g);
+        if (n < 0)
+          throw std::runtime_error("contact: rank " + std::to_string(r) + " sent node " + std::to_string(g) + " of an element near rank " +
+                                   std::to_string(me) + "'s particles, which its model does not hold (its halo is too small)");
         for (double* dst : {x, v})
           for (int d = 0; d < 3; ++d) dst[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = *b++;
         fresh_[static_cast<std::size_t>(n)] = stamp_;
@@ -754,7 +809,7 @@ class Driver : public core::ForceTerm {
       std::sort(n.begin(), n.end());
       n.erase(std::unique(n.begin(), n.end()), n.end());
     }
-    halo_.build(comm_, need);
+    halo_.build(comm_, need, node_ids_);
   }
   // The elements a search on this rank looks at: its own, and the others' whose nodes it has just
   // received (refresh_remote: those within the buffer of its own elements' box).

@@ -1,36 +1,49 @@
 // fdem::parallel::NodeHalo — ghost copies of other ranks' nodes, kept current: the positions
 // x_n and velocities v_{n-1/2} of the nodes this rank needs (the nodes of the contact elements of
-// other ranks near its own), sent by their owners at every step. Node ids are the model's (the
-// same on every rank). Calling rule: build() (collective) after each contact search, exchange()
-// (collective among the neighbours) once per step. Doc: docs/parallel.md.
+// other ranks near its own), sent by their owners at every step. The ranks name the nodes by
+// their global numbers (GlobalIds: each rank's model may hold other nodes). Calling rule: build()
+// (collective) after each contact search, exchange() (collective among the neighbours) once per
+// step. Doc: docs/parallel.md.
 #pragma once
 #include <cstdint>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "fdem/parallel/communicator.hpp"
+#include "fdem/parallel/global_ids.hpp"
 
 namespace fdem::parallel {
 
 class NodeHalo {
  public:
-  /// need[r] = the nodes owned by rank r that this rank reads (need[rank()] is ignored).
-  /// Collective: every owner learns what to send, in the order asked.
-  void build(const Communicator& c, const std::vector<std::vector<std::int32_t>>& need) {
+  /// need[r] = the nodes (this model's numbers) owned by rank r that this rank reads
+  /// (need[rank()] is ignored); nodes = the global numbers of this model's nodes. Collective:
+  /// every owner learns what to send, in the order asked.
+  void build(const Communicator& c, const std::vector<std::vector<std::int32_t>>& need, const GlobalIds& nodes) {
     ranks_.clear();
     send_.clear();
     recv_.clear();
     if (c.serial()) return;
-    std::vector<std::vector<std::int32_t>> ask(need.begin(), need.end());
-    ask.resize(static_cast<std::size_t>(c.size()));
-    ask[static_cast<std::size_t>(c.rank())].clear();
+    std::vector<std::vector<std::int32_t>> ask(static_cast<std::size_t>(c.size()));
+    for (std::size_t r = 0; r < need.size() && r < ask.size(); ++r)
+      if (static_cast<int>(r) != c.rank())
+        for (std::int32_t n : need[r]) ask[r].push_back(nodes.global(n));
     const std::vector<std::vector<std::int32_t>> asked = c.alltoallv(ask);
     for (int r = 0; r < c.size(); ++r) {
-      const auto& in = ask[static_cast<std::size_t>(r)];
       const auto& out = asked[static_cast<std::size_t>(r)];
-      if (in.empty() && out.empty()) continue;
+      if (ask[static_cast<std::size_t>(r)].empty() && out.empty()) continue;
       ranks_.push_back(r);
-      recv_.push_back(in);
-      send_.push_back(out);
+      recv_.push_back(need[static_cast<std::size_t>(r)]);
+      std::vector<std::int32_t> send;
+      send.reserve(out.size());
+      for (std::int32_t g : out) {
+        const std::int32_t n = nodes.local(g);
+        if (n < 0) throw std::runtime_error("halo: rank " + std::to_string(r) + " asked for node " + std::to_string(g) + ", which rank " +
+                                            std::to_string(c.rank()) + " does not hold");
+        send.push_back(n);
+      }
+      send_.push_back(std::move(send));
     }
     sbuf_.resize(ranks_.size());
     rbuf_.resize(ranks_.size());
