@@ -95,6 +95,28 @@ def test_two_ranks_give_the_positions_of_one_process_bitwise_and_its_history_wit
     assert energy > 0
 
 
+def test_every_couple_of_a_rank_involves_only_particles_of_its_halo(pressed):
+    """The particles a rank's model will hold (fdem.parallel.local_model): its own, and those
+    whose boxes come within a margin of its own ones'. In the tiny press every couple of a rank's
+    element with another particle's lies within that halo of the packed sample's boxes, at the
+    margin of the contact buffer plus twice the largest displacement of the run."""
+    from fdem.parallel.local_model import local_particles, particle_boxes
+    from fdem.samples import sample as sample_mod
+
+    _, two = pressed
+    boxes = particle_boxes(sample_mod.load(Path(__file__).resolve().parents[1] / "data" / "tiny_sample"))
+    partners, owner = two["partners"], two["owner"]
+    margin = float(two["buffer"][0] + 2.0 * two["moved"][0])
+    assert len(partners) > 50 and set(partners[:, 0]) == {0, 1}  # couples across particles on both ranks
+    assert np.any(owner[partners[:, 1]] != owner[partners[:, 2]])  # and across the ranks
+    for r in (0, 1):
+        rows = partners[partners[:, 0] == r]
+        assert set(rows[:, 2]) <= set(local_particles(boxes, owner, r, margin).tolist())
+    p, q = boxes[partners[:, 1]], boxes[partners[:, 2]]
+    gap = np.maximum(np.maximum(q[:, :3] - p[:, 3:], p[:, :3] - q[:, 3:]), 0.0).max()
+    assert gap <= margin
+
+
 def test_contact_forces_across_the_rank_boundary_are_equal_and_opposite(tmp_path):
     """No platens, no gravity: whatever the particles of the two ranks do to each other (here
     they collide and break), the total momentum stays zero to round-off."""

@@ -127,12 +127,23 @@ def main(out: str, mode: str, steps: int) -> None:
     run.run(Path(out).with_suffix(".dir"), [Stage("run", steps=steps)], history_every=max(steps // 10, 1), field_every=0,
             observers=[lambda r, row: rows.append(row), observe], progress=False)
     x = run.positions()
+    # (rank, own particle, other particle) of every couple of a rank's own element with one of another particle
+    partners = np.zeros((0, 3), dtype=np.int64)
+    if run.partition is not None:
+        pc = np.asarray(particles.particle_of_cell)
+        per_cell = 1 if run.model.layout.degree == 1 else 8  # P2: 8 sub-tets per cell
+        pq = pc[run.contact.driver.pairs() // per_cell]
+        own = run.partition.owner[pq] == run.partition.rank
+        rows_pq = np.concatenate([pq[own[:, 0]], pq[own[:, 1] & ~own[:, 0]][:, ::-1]])
+        rows_pq = rows_pq[rows_pq[:, 0] != rows_pq[:, 1]]
+        partners = np.concatenate([np.column_stack([np.full(len(r), k), r]) for k, r in enumerate(comm.allgather(rows_pq))])
     if comm.Get_rank() == 0:
         keys = sorted(rows[0])
         np.savez(out, keys=np.array(keys), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
-                 migrations=np.array([run.migrations]),
+                 migrations=np.array([run.migrations]), partners=partners, buffer=np.array([run.contact.buffer]),
+                 moved=np.array([np.linalg.norm(x - run.model.layout.X[:len(x)], axis=1).max()]),
                  owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
 
 
