@@ -104,6 +104,12 @@ void bind_contact(py::module_ m) {
       .def_property_readonly("buffer", [](const contact::Driver& d) { return d.params.buffer; })
       .def_property_readonly("mean_face_height", &contact::Driver::mean_face_height)
       .def_property_readonly("min_face_height", &contact::Driver::min_face_height)
+      .def("face_heights", [](const contact::Driver& d) {
+            std::vector<std::int32_t> e;
+            std::vector<double> h;
+            d.face_heights(e, h);
+            return py::make_tuple(py::array_t<std::int32_t>(py::ssize_t(e.size()), e.data()), py::array_t<double>(py::ssize_t(h.size()), h.data()));
+          }, "(elements, heights [m]) of the faces that are or may become contact surface (the terms of mean_face_height)")
       .def("penalty_energy", &contact::Driver::penalty_energy)
       .def("spring_energy", &contact::Driver::spring_energy)
       .def("stored_energy", &contact::Driver::stored_energy)

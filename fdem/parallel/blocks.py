@@ -70,6 +70,16 @@ def particle_counts(particle_of_cell: np.ndarray, cell_nodes: np.ndarray, cie_pa
     return counts
 
 
+def node_boxes(X: np.ndarray, cell_nodes: np.ndarray, particle_of_cell: np.ndarray, n_particles: int) -> np.ndarray:
+    """(n_particles, 6): per particle, (lo, hi) of the reference positions of its cells' nodes."""
+    box = np.empty((n_particles, 6))
+    box[:, :3], box[:, 3:] = np.inf, -np.inf
+    x = X[cell_nodes]  # (n_cells, nodes per cell, 3)
+    np.minimum.at(box[:, :3], particle_of_cell, x.min(axis=1))
+    np.maximum.at(box[:, 3:], particle_of_cell, x.max(axis=1))
+    return box
+
+
 def edge_length_sums(X: np.ndarray, cell_nodes: np.ndarray, particle_of_cell: np.ndarray, n_particles: int) -> np.ndarray:
     """(n_particles,): per particle, the sum of the 6 corner-edge lengths of each of its tets,
     correctly rounded (math.fsum: independent of the cells' order), so that the whole model's
@@ -86,10 +96,12 @@ def edge_length_sums(X: np.ndarray, cell_nodes: np.ndarray, particle_of_cell: np
 class ParticleBlocks:
     """The per-particle facts of the whole model: counts[p] = (cells, nodes, CIEs, exterior
     facets) of particle p; offsets[p] where they start in its numbering (offsets[n] = totals);
-    edge_sum[p] its tets' summed edge lengths [m] (edge_length_sums; zeros if not given)."""
+    edge_sum[p] its tets' summed edge lengths [m] (edge_length_sums; zeros if not given);
+    box[p] = (lo, hi) of its nodes' reference positions [m] (node_boxes; NaN if not given)."""
 
     counts: np.ndarray
     edge_sum: np.ndarray | None = None
+    box: np.ndarray | None = None
 
     def __post_init__(self):
         c = np.asarray(self.counts)
@@ -101,6 +113,15 @@ class ParticleBlocks:
         if e.shape != (len(c),):
             raise ValueError(f"edge_sum must have one value per particle ({len(c)}), got shape {e.shape}")
         object.__setattr__(self, "edge_sum", e)
+        b = np.full((len(c), 6), np.nan) if self.box is None else np.asarray(self.box, dtype=float)
+        if b.shape != (len(c), 6):
+            raise ValueError(f"box must be (n_particles, 6), got shape {b.shape}")
+        object.__setattr__(self, "box", b)
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of all the particles' nodes [m]: the whole model's bounding box (exact: a
+        min and a max, whichever ranks hold the particles)."""
+        return self.box[:, :3].min(axis=0), self.box[:, 3:].max(axis=0)
 
     def mean_element_size(self, particles: np.ndarray | None = None) -> float:
         """l_e of Eq. (3)-(5): the mean over the tets of the particles (mask; None or none
@@ -139,22 +160,71 @@ class ParticleBlocks:
         if part.n_particles != len(ids):
             raise ValueError(f"{len(ids)} particle ids for blocks of {part.n_particles} particles")
         whole = np.full((n_particles, len(KINDS)), -1, dtype=np.int64)
-        edge = np.zeros(n_particles)
-        for r_ids, r_counts, r_edge in comm.allgather((ids, part.counts, part.edge_sum)):
+        edge, box = np.zeros(n_particles), np.zeros((n_particles, 6))
+        for r_ids, r_counts, r_edge, r_box in comm.allgather((ids, part.counts, part.edge_sum, part.box)):
             if np.any(whole[r_ids, 0] >= 0):
                 raise ValueError("a particle was meshed on two ranks")
-            whole[r_ids], edge[r_ids] = r_counts, r_edge
+            whole[r_ids], edge[r_ids], box[r_ids] = r_counts, r_edge, r_box
         if np.any(whole[:, 0] < 0):
             raise ValueError(f"particles {np.flatnonzero(whole[:, 0] < 0).tolist()[:8]} were meshed on no rank")
-        return cls(whole, edge)
+        return cls(whole, edge, box)
+
+    def rows(self, keep: np.ndarray) -> "ParticleBlocks":
+        """The blocks of the particles `keep` (mask or increasing indices) only."""
+        return ParticleBlocks(self.counts[keep], self.edge_sum[keep], self.box[keep])
+
+
+class ParticleShare:
+    """How a sample's particles are shared over the ranks when each rank builds a model of some
+    of them (its own and their halo): the rank that owns each particle, and the gather of
+    per-particle facts from their owners (build_breakable_model's `gather`). Without comm: one
+    process, which owns every particle."""
+
+    def __init__(self, owner: np.ndarray, comm=None):
+        self.owner = np.ascontiguousarray(owner, dtype=np.int32)
+        self.comm = comm
+        self.rank = 0 if comm is None else int(comm.Get_rank())
+
+    def __call__(self, ids, part: ParticleBlocks) -> ParticleBlocks:
+        """The whole model's blocks from those of a model of the particles ids (collective)."""
+        mine = self.owner[np.asarray(ids)] == self.rank
+        if self.comm is None:
+            if not mine.all() or len(ids) != len(self.owner):
+                raise ValueError("one process must hold every particle")
+            return part
+        return ParticleBlocks.gather(self.comm, np.asarray(ids)[mine], part.rows(mine), len(self.owner))
+
+    def per_particle(self, ids, values: np.ndarray) -> np.ndarray:
+        """(n_particles, ...) every particle's row of `values` (one row per particle of ids),
+        from the rank that owns it (collective)."""
+        values = np.asarray(values)
+        ids = np.asarray(ids)
+        if self.comm is None:
+            return values
+        mine = self.owner[ids] == self.rank
+        out = np.zeros((len(self.owner),) + values.shape[1:], dtype=values.dtype)
+        for r_ids, r_vals in self.comm.allgather((ids[mine], values[mine])):
+            out[r_ids] = r_vals
+        return out
 
 
 @dataclass(frozen=True)
 class LocalNumbering:
-    """Where a model of the particles `ids` (increasing) sits in the whole model `whole`."""
+    """Where a model of the particles `ids` (increasing) sits in the whole model `whole`, and
+    how the particles are shared over the ranks (None: one process holds them all)."""
 
     ids: np.ndarray
     whole: ParticleBlocks
+    share: ParticleShare | None = None
+
+    @property
+    def is_whole(self) -> bool:
+        return len(self.ids) == self.whole.n_particles
+
+    def per_particle(self, values: np.ndarray) -> np.ndarray:
+        """(n_particles, ...) the whole sample's rows of a per-particle quantity of which this
+        model has one row per particle (its own rows are the ones that count)."""
+        return np.asarray(values) if self.share is None else self.share.per_particle(self.ids, values)
 
     def global_indices(self, kind: str) -> np.ndarray:
         """(k,) int64: the whole model's number of each of this model's `kind` entities."""

@@ -15,12 +15,12 @@ from fdem.physics import bulk as bulk_mod
 
 def place(run, part: Partition) -> None:
     """The cells, nodes and CIEs of the ranks of a partition whose owner array is given."""
-    part.cell_owner = part.owner[np.asarray(run.particles.particle_of_cell)]
+    part.cell_owner = part.local_owner[np.asarray(run.particles.particle_of_cell)]
     part.owned_nodes, part.shared_nodes = bulk_mod.node_ownership(run.model, part.cell_owner == part.rank)
     coh = run.term("cohesive")
     whole = coh.whole if coh is not None and coh.whole is not None else coh
     part.cie_cells = whole.cells if whole is not None else np.zeros((0, 2), np.int32)
-    part.n_cie = len(part.cie_cells)
+    part.n_cie = len(part.cie_cells) if part.numbering is None else part.numbering.whole.total("cies")  # the whole model's
 
 
 def centroids(run, x: np.ndarray | None = None) -> np.ndarray:
@@ -79,6 +79,9 @@ def migrate(run, owner: np.ndarray, before_load: bool = False) -> None:
     old = run.partition
     if old is None:
         raise ConfigError("migrate: this run is not split over MPI ranks")
+    if old.numbering is not None:
+        raise ConfigError("migrate: the ranks' models hold some of the particles each; their migration is not done yet "
+                          "(docs/parallel.md, \"Distributing the memory\"): run.migrate_every = 0")
     if run.node_sets is not None and run.node_sets.on_particles(~old.shared_nodes):  # before any term has moved
         raise ConfigError("boundary node sets on particles cannot follow them to other MPI ranks (docs/parallel.md, \"Migration\")")
     solver = run.solver

@@ -75,13 +75,17 @@ class Partition:
               contact reads its removals)
     """
 
-    def __init__(self, comm, owner: np.ndarray):
+    def __init__(self, comm, owner: np.ndarray, numbering=None):
         self.comm = comm
         self.rank = int(comm.Get_rank())
         self.size = int(comm.Get_size())
         self.owner = np.ascontiguousarray(owner, dtype=np.int32)
         if len(self.owner) and (self.owner.min() < 0 or self.owner.max() >= self.size):
             raise ConfigError(f"partition: particle ranks must lie in 0..{self.size - 1}")
+        # the rank's model: of some of the particles (fdem.parallel.blocks.LocalNumbering) or of all
+        self.numbering = numbering if numbering is not None and not numbering.is_whole else None
+        ids = self.numbering.ids if self.numbering is not None else np.arange(len(self.owner))
+        self.local_owner = np.ascontiguousarray(self.owner[ids])  # (the model's particles,) their ranks
         self.kernel = _kernels.parallel.Communicator(comm.py2f())
         self.axes: dict = {}  # the cuts' axes of the bisection that made `owner` (kept by a migration)
         self.cohesive = None
@@ -108,12 +112,23 @@ class Partition:
             total = total + p
         return total
 
+    def node_numbers(self, n_nodes: int) -> tuple[np.ndarray, int]:
+        """(the whole model's number of each of the rank's n_nodes nodes, the whole model's
+        node count): the particles' nodes by the numbering, the nodes of no cell after them."""
+        if self.numbering is None:
+            return np.arange(n_nodes), n_nodes
+        g = self.numbering.global_indices("nodes")
+        n_whole = self.numbering.whole.total("nodes")
+        return np.concatenate([g, n_whole + np.arange(n_nodes - len(g))]), n_whole + n_nodes - len(g)
+
     def gather_rows(self, nodes_mask: np.ndarray, values: np.ndarray) -> np.ndarray:
         """values (n_rows, ...) with every rank's own rows (nodes_mask on each rank) put together,
         on every rank: the state of the whole model (for output; not at every step)."""
-        mine = (np.flatnonzero(nodes_mask), np.asarray(values)[nodes_mask])
-        out = np.array(values, copy=True)
-        for idx, v in self.comm.allgather(mine):
+        values = np.asarray(values)
+        glob, n = self.node_numbers(len(values))
+        out = np.zeros((n,) + values.shape[1:], dtype=values.dtype)
+        out[glob] = values  # the rows of no rank's (nodes of no cell: alike on every rank)
+        for idx, v in self.comm.allgather((glob[np.flatnonzero(nodes_mask)], values[nodes_mask])):
             out[idx] = v
         return out
 

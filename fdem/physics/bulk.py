@@ -236,7 +236,7 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
     in the whole model's numbering (fdem.parallel.blocks). Without it the mesh must be the whole
     sample.
     """
-    from fdem.parallel.blocks import LocalNumbering, ParticleBlocks, edge_length_sums, particle_counts
+    from fdem.parallel.blocks import LocalNumbering, ParticleBlocks, ParticleShare, edge_length_sums, node_boxes, particle_counts
     from fdem.physics import cohesive as cohesive_mod
 
     ids = particles.ids
@@ -268,9 +268,11 @@ def build_breakable_model(particles: ParticleMesh, degree: int, material: dict, 
             raise ConfigError(f"build_breakable_model: {e}: its particles cannot be placed in the whole model") from None
         counts = None  # a mesh not numbered particle by particle (a file's conformal particles): one process only
     cells = np.bincount(particles.particle_of_cell, minlength=particles.n_particles)
-    part = ParticleBlocks(np.column_stack([cells, np.zeros((len(cells), 3), dtype=np.int64)]) if counts is None else counts, edge_sum)
+    part = ParticleBlocks(np.column_stack([cells, np.zeros((len(cells), 3), dtype=np.int64)]) if counts is None else counts, edge_sum,
+                          node_boxes(layout.X, layout.cell_nodes, particles.particle_of_cell, particles.n_particles))
     whole = part if gather is None else gather(ids, part)
-    numbering = None if counts is None else LocalNumbering(ids, whole)
+    share = gather if isinstance(gather, ParticleShare) else None
+    numbering = None if counts is None else LocalNumbering(ids, whole, share)
     if extra_nodes is not None:
         X_extra, mass_extra = _check_extra(*extra_nodes)
         layout = dolfinx_backend.NodeLayout(V=layout.V, degree=layout.degree, broken=layout.broken,

@@ -17,7 +17,7 @@ import numpy as np
 
 from fdem import _kernels
 from fdem.config.params import Param, Section, nonnegative, positive
-from fdem.errors import ConfigError
+from fdem.errors import ConfigError, InternalError
 from fdem.fem import dolfinx_backend
 from fdem.physics import platens as platens_mod
 from fdem.physics.term import Term, kernel_params
@@ -131,10 +131,11 @@ class ContactModel(Term):
         particles, on ghost copies of the others near them (contact::Driver::set_partition)."""
         coh = partition.cohesive
         cie_global = coh.global_index if coh is not None and coh.global_index is not None else np.zeros(0, dtype=np.int32)
-        # the ranks name the nodes and elements they exchange by the whole model's numbers: this
-        # model is the whole one (docs/parallel.md, "Distributing the memory")
-        self.driver.set_global_numbers(np.arange(self.driver.n_nodes, dtype=np.int32), np.arange(self.driver.n_elements, dtype=np.int32))
-        self.driver.set_partition(partition.kernel, partition.owner, np.ascontiguousarray(cie_global, dtype=np.int32),
+        # the ranks name the nodes and elements they exchange by the whole model's numbers
+        # (docs/parallel.md, "Distributing the memory")
+        nodes, _ = partition.node_numbers(self.driver.n_nodes)
+        self.driver.set_global_numbers(nodes.astype(np.int32), element_numbers(self.driver, partition))
+        self.driver.set_partition(partition.kernel, partition.local_owner, np.ascontiguousarray(cie_global, dtype=np.int32),
                                   cie_places(partition))
         if coh is not None and coh.n_cie:
             self.driver.attach_cohesive(coh.elements)
@@ -147,7 +148,7 @@ class ContactModel(Term):
         parts = new.comm.allgather(self.driver.couple_records())
         coh = new.cohesive
         cie_global = coh.global_index if coh is not None and coh.global_index is not None else np.zeros(0, dtype=np.int32)
-        self.driver.repartition(new.owner, np.ascontiguousarray(cie_global, dtype=np.int32), cie_places(new))
+        self.driver.repartition(new.local_owner, np.ascontiguousarray(cie_global, dtype=np.int32), cie_places(new))
         self.driver.merge_couples(parts)
         if coh is not None and coh.n_cie:
             self.driver.attach_cohesive(coh.elements)
@@ -185,14 +186,41 @@ class ContactModel(Term):
 
 
 def cie_places(partition) -> np.ndarray:
-    """(n_cie,) int32: the place of every CIE of the model among its owner rank's CIEs (in
-    their order: increasing), where the owner's flags of it arrive at a search."""
+    """(n_cie,) int32: the place of every CIE of the rank's model among its owner rank's own
+    CIEs (in their order: by particle, increasing), where the owner's flags of it arrive at a
+    search. A model of some of the particles counts the others' CIEs from the whole model's
+    blocks."""
     owner = partition.cell_owner[partition.cie_cells[:, 0]] if len(partition.cie_cells) else np.zeros(0, dtype=np.int32)
-    order = np.argsort(owner, kind="stable")
-    first = np.searchsorted(owner[order], np.arange(partition.size))
-    place = np.empty(len(owner), dtype=np.int32)
-    place[order] = np.arange(len(owner)) - first[owner[order]]
-    return place
+    num = partition.numbering
+    if num is None:  # the whole model: the rank of each CIE among its owner's
+        order = np.argsort(owner, kind="stable")
+        first = np.searchsorted(owner[order], np.arange(partition.size))
+        place = np.empty(len(owner), dtype=np.int32)
+        place[order] = np.arange(len(owner)) - first[owner[order]]
+        return place
+    cies = num.whole.counts[:, 2]
+    before = np.zeros(len(cies), dtype=np.int64)  # per particle: its owner's CIEs of lower particles
+    for r in range(partition.size):
+        mine = partition.owner == r
+        before[mine] = np.concatenate([[0], np.cumsum(cies[mine])[:-1]])
+    local_first = np.concatenate([[0], np.cumsum(cies[num.ids])[:-1]])  # the model's first CIE of each of its particles
+    lp = np.repeat(np.arange(len(num.ids)), cies[num.ids])  # the model's particle of each of its CIEs
+    if len(lp) != len(owner):
+        raise InternalError(f"contact: the model has {len(owner)} CIEs, its particles' blocks {len(lp)}")
+    return (before[num.ids[lp]] + np.arange(len(lp)) - local_first[lp]).astype(np.int32)
+
+
+def element_numbers(driver, partition) -> np.ndarray:
+    """(n_elements,) int32: the whole model's number of each contact element of the rank's
+    model (element = cell, or 8 cell + k for the sub-tets of 10-node cells)."""
+    n = driver.n_elements
+    if partition.numbering is None:
+        return np.arange(n, dtype=np.int32)
+    cells = partition.numbering.global_indices("cells")
+    per_cell = n // max(len(cells), 1)
+    if per_cell * len(cells) != n:
+        raise InternalError(f"contact: {n} elements on {len(cells)} cells")
+    return (per_cell * np.repeat(cells, per_cell) + np.tile(np.arange(per_cell), len(cells))).astype(np.int32)
 
 
 def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | None = None, cohesive=None,
@@ -217,8 +245,12 @@ def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | 
     has_cie = cohesive is not None and cohesive.n_cie
     cie_cells = np.ascontiguousarray(cohesive.cells, dtype=np.int32) if has_cie else np.zeros((0, 2), dtype=np.int32)
     eps_p = contact_cfg["eps_p"] if contact_cfg["eps_p"] > 0 else default_eps_p(material)
-    i, j = np.triu_indices(4, 1)
-    edge = float(np.linalg.norm(X[cn[:, i]] - X[cn[:, j]], axis=2).mean())
+    numbering = getattr(bulk_model, "numbering", None)  # a model that may hold some of the particles
+    if numbering is not None:  # the whole model's mean corner edge, the same on every rank
+        edge = numbering.whole.mean_element_size()
+    else:
+        i, j = np.triu_indices(4, 1)
+        edge = float(np.linalg.norm(X[cn[:, i]] - X[cn[:, j]], axis=2).mean())
     if layout.degree == 2:
         edge *= 0.5  # the sub-tets
     buffer = contact_cfg["buffer"] if contact_cfg["buffer"] > 0 else 0.2 * edge
@@ -233,5 +265,29 @@ def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | 
     if has_cie:
         driver.attach_cohesive(cohesive.elements)
     model = ContactModel(driver=driver, eps_p=eps_p, kt_ratio=contact_cfg["kt_ratio"], buffer=buffer, friction=fr)
-    model.platens = platens_mod.build_platens(driver, X, eps_p, platens_cfg or {})
+    extent = h_mean = None
+    if numbering is not None:  # the whole model's box and mean face height (docs/parallel.md)
+        n_part = len(numbering.global_indices("nodes"))
+        lo, hi = numbering.whole.extent()
+        if n_part < len(X):  # and the nodes of no cell (a membrane): on every rank alike
+            lo, hi = np.minimum(lo, X[n_part:].min(axis=0)), np.maximum(hi, X[n_part:].max(axis=0))
+        extent = (lo, hi)
+        h_mean = mean_face_height(driver, pc, 1 if layout.degree == 1 else 8, numbering)
+    model.platens = platens_mod.build_platens(driver, X, eps_p, platens_cfg or {}, extent=extent, h_mean=h_mean)
     return model
+
+
+def mean_face_height(driver, particle_of_cell: np.ndarray, per_cell: int, numbering) -> float:
+    """The whole model's mean height 3V/A of the faces that are or may become contact surface
+    (contact::Driver::mean_face_height) from a model of some of its particles: per particle a
+    correctly rounded sum, gathered from the particles' owners [m]."""
+    elems, heights = driver.face_heights()
+    n = len(numbering.ids)
+    p = np.asarray(particle_of_cell)[elems // per_cell]
+    order = np.argsort(p, kind="stable")
+    first = np.searchsorted(p[order], np.arange(n + 1))
+    sums = np.array([math.fsum(heights[order[a:b]]) for a, b in zip(first[:-1], first[1:])])
+    counts = np.diff(first)
+    sums, counts = numbering.per_particle(sums), numbering.per_particle(counts)
+    total = int(counts.sum())
+    return math.fsum(sums) / total if total else 0.0

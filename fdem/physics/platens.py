@@ -63,13 +63,13 @@ class Platen:
     penalty: float
 
 
-def _platen_plane(spec: dict, X: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+def _platen_plane(spec: dict, X: np.ndarray, name: str, extent=None) -> tuple[np.ndarray, np.ndarray]:
     at = spec["at"]
     if at == "point":
         n = np.asarray(spec["normal"], dtype=float)
         return np.asarray(spec["point"], dtype=float), n / np.linalg.norm(n)
     axis = AXES.index(at[0])
-    lo, hi = X.min(axis=0), X.max(axis=0)
+    lo, hi = (X.min(axis=0), X.max(axis=0)) if extent is None else extent
     n = np.zeros(3)
     p = 0.5 * (lo + hi)
     if at.endswith("min"):
@@ -211,12 +211,14 @@ class Platens(Term):
                 for p in self.items}
 
 
-def build_platens(driver, X: np.ndarray, eps_p: float, platens_cfg: dict) -> Platens:
-    """Adds the platens of the config table ``platens`` to a contact driver."""
+def build_platens(driver, X: np.ndarray, eps_p: float, platens_cfg: dict, extent=None, h_mean=None) -> Platens:
+    """Adds the platens of the config table ``platens`` to a contact driver. extent = (lo, hi)
+    and h_mean: the whole model's box and mean face height, when the driver's model holds some
+    of the particles (default: its own)."""
     out = Platens(driver=driver)
-    h_mean = driver.mean_face_height
+    h_mean = driver.mean_face_height if h_mean is None else h_mean
     for name, spec in platens_cfg.items():
-        point, normal = _platen_plane(spec, X, name)
+        point, normal = _platen_plane(spec, X, name, extent)
         penalty = spec["penalty"] if spec["penalty"] > 0 else 8.0 * eps_p / h_mean
         try:
             k = driver.add_platen(point, normal, penalty)

@@ -137,11 +137,16 @@ class Run:
             self.migrate_every = 0  # prescribed particle nodes keep their rank: no migration (and the same searches on any rank count)
         self.comm = comm  # an MPI-capable run (also of one rank): its search schedule is that of any rank count
         self.migrations = 0  # migrations of the run (a resumed run: since it began; checkpointed)
+        numbering = getattr(model, "numbering", None)
+        some = numbering is not None and not numbering.is_whole  # a model of some of the particles (an MPI rank's own and halo)
+        if some and (comm is None or comm.Get_size() < 2 or numbering.share is None):
+            raise ConfigError("run: the model holds some of the particles; it runs on the MPI ranks that hold the others")
         if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
             from fdem.parallel.partition import Partition
 
             axes: dict = {}
-            self.partition = Partition(comm, migration.bisection(self, model.layout.X, int(comm.Get_size()), axes))
+            owner = numbering.share.owner if some else migration.bisection(self, model.layout.X, int(comm.Get_size()), axes)
+            self.partition = Partition(comm, owner, numbering if some else None)
             self.partition.axes = axes
         if self.partition is not None:
             part = self.partition
@@ -182,18 +187,23 @@ class Run:
 
     # --- construction from a configuration -------------------------------------------------------
     @classmethod
-    def from_config(cls, cfg: dict, particles=None, name: str = "run", comm=None) -> "Run":
+    def from_config(cls, cfg: dict, particles=None, name: str = "run", comm=None, share=None) -> "Run":
         """The generic run of a configuration: the mesh, the bulk (with cohesive elements if
         cohesive.enabled), contact and platens (contact.enabled), node sets (boundary), gravity.
-        comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel)."""
+        comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel).
+        share: an fdem.parallel.blocks.ParticleShare on comm when `particles` holds some of a
+        sample's particles (this rank's own and their halo: fdem.parallel.local_model)."""
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
         particles = particles if particles is not None else meshing.build_particles(cfg["mesh"])
         damping = cfg["damping"]
         coh = cfg.get("cohesive", {"enabled": False})
         cohesive = None
+        if share is not None and not coh["enabled"]:
+            raise ConfigError("run: a model of some of the particles is built with cohesive.enabled = true (its numbering)")
         if coh["enabled"]:
             model, cohesive = bulk_mod.build_breakable_model(particles, cfg["mesh"]["order"], cfg["material"], coh,
-                                                             seed=cfg["run"]["seed"], bulk_viscosity=damping["bulk_viscosity"])
+                                                             seed=cfg["run"]["seed"], bulk_viscosity=damping["bulk_viscosity"],
+                                                             gather=share)
         else:
             model = bulk_mod.build_bulk_model(particles, cfg["mesh"]["order"], cfg["material"],
                                               broken=cfg["mesh"]["layout"] == "broken", bulk_viscosity=damping["bulk_viscosity"])
@@ -286,7 +296,9 @@ class Run:
         if self.partition is None:
             return coh.broken
         out = np.zeros(self.partition.n_cie, dtype=bool)
-        for idx, b in self.partition.comm.allgather((coh.global_index, coh.broken)):
+        num = self.partition.numbering  # a model of some particles: its CIEs by the whole model's numbers
+        mine = coh.global_index if num is None else num.global_indices("cies")[coh.global_index]
+        for idx, b in self.partition.comm.allgather((mine, coh.broken)):
             out[idx] = b
         return out
 

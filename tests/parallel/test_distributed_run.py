@@ -95,6 +95,30 @@ def test_two_ranks_give_the_positions_of_one_process_bitwise_and_its_history_wit
     assert energy > 0
 
 
+def test_ranks_that_hold_only_their_own_particles_and_a_halo_run_as_one_process_bitwise(tmp_path, pressed):
+    """Each rank meshes and builds only its particles and those within 3 mm of them
+    (fdem.parallel.local_model: the split made before meshing; Sample.mesh(ids=...);
+    build_breakable_model told the whole model's blocks): the node positions are bitwise those
+    of one process holding every particle, the broken CIEs and couples the same, the energies
+    within 1e-10 (their sums over the ranks)."""
+    one, _ = pressed
+    local = run_tiny(tmp_path, 2, "press-local", 1500)
+    held = local["held"]  # (rank, (particles, cells)) of each rank's model
+    assert held[:, 0].max() < 19 and held[:, 1].sum() < 2 * 3190  # not the whole model on either rank
+    np.testing.assert_array_equal(local["x"], one["x"])
+    keys = list(one["keys"])
+    assert keys == list(local["keys"])
+    col = {k: i for i, k in enumerate(keys)}
+    h1, h2 = one["history"], local["history"]
+    for k in ("broken_cie", "contact_touching", "contact_pairs", "steps", "platen_top_normal_force_N"):
+        np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
+    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
+    scale[col["energy_residual"]] = 1.0
+    worst = (np.abs(h2 - h1) / scale).max(axis=0)
+    assert worst.max() < 1e-10, {k: w for k, w in zip(keys, worst) if w >= 1e-10}
+    assert local["ghosts"][0] > 0
+
+
 def test_every_couple_of_a_rank_involves_only_particles_of_its_halo(pressed):
     """The particles a rank's model will hold (fdem.parallel.local_model): its own, and those
     whose boxes come within a margin of its own ones'. In the tiny press every couple of a rank's

@@ -79,11 +79,13 @@ def test_the_blocks_gathered_from_the_ranks_counts_are_the_whole_models(meshes):
     ids0 = np.array([0, 1, 2, 5, 8, 13])
     ids1 = np.setdiff1d(np.arange(whole_mesh.n_particles), ids0)
     edge = np.arange(whole_mesh.n_particles) + 0.5
-    parts = [(ids0, whole["counts"][ids0], edge[ids0]), (ids1, whole["counts"][ids1], edge[ids1])]
-    mine = ParticleBlocks(whole["counts"][ids0], edge[ids0])
+    box = np.arange(6.0 * whole_mesh.n_particles).reshape(-1, 6)
+    parts = [(ids0, whole["counts"][ids0], edge[ids0], box[ids0]), (ids1, whole["counts"][ids1], edge[ids1], box[ids1])]
+    mine = ParticleBlocks(whole["counts"][ids0], edge[ids0], box[ids0])
     got = ParticleBlocks.gather(FakeComm(parts), ids0, mine, whole_mesh.n_particles)
     assert np.array_equal(got.counts, whole["counts"]) and np.array_equal(got.offsets[-1], whole["counts"].sum(axis=0))
-    assert np.array_equal(got.edge_sum, edge)
+    assert np.array_equal(got.edge_sum, edge) and np.array_equal(got.box, box)
+    assert np.array_equal(got.extent()[0], box[:, :3].min(axis=0)) and np.array_equal(got.extent()[1], box[:, 3:].max(axis=0))
     with pytest.raises(ValueError, match="meshed on no rank"):
         ParticleBlocks.gather(FakeComm(parts[:1]), ids0, mine, whole_mesh.n_particles)
     with pytest.raises(ValueError, match="meshed on two ranks"):

@@ -16,6 +16,8 @@ restart-migrated  as restart, the particles moved to the next rank before the ch
          restored run (built with the first split) takes the split the checkpoint was written on
 sets     pressed by prescribed node sets instead of platens (`[boundary]`: the nodes within 3 mm
          of the bottom held, those within 3 mm of the top moving down at 3 m/s)
+press-local  as press, each rank holding only its own particles and those within 3 mm of them
+         (fdem.parallel.local_model: split before meshing, each rank meshing its part)
 migrate-renumbered  as migrate, the ranks naming the nodes and contact elements they exchange
          by other numbers than the model's (3 n + 1, 2 e + 5: as models of some of the particles
          would), the same on every rank
@@ -40,7 +42,10 @@ from fdem.samples import sample as sample_mod
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 
 
-def build(mode: str, comm) -> Run:
+LOCAL_MARGIN = 3e-3  # m: the halo of a rank's model (press-local): the contact buffer (1.3 mm) and the run's moves
+
+
+def build(mode: str, comm, local: bool = False) -> Run:
     sets = ["mesh.order=1", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
             "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1"]
     if mode == "press":
@@ -55,7 +60,16 @@ def build(mode: str, comm) -> Run:
     if mode == "press":
         cfg["platens"] = {"bottom": {**PLATEN.defaults(), "at": "z_min"},
                           "top": {**PLATEN.defaults(), "at": "z_max", "velocity": [0.0, 0.0, -3.0]}}
-    particles = sample_mod.load(SAMPLE).mesh(0.5, order=1, h_relative=True)
+    sample = sample_mod.load(SAMPLE)
+    if local:
+        from fdem.parallel.blocks import ParticleShare
+        from fdem.parallel.local_model import local_particles, particle_boxes, split_sample
+
+        owner = split_sample(sample, comm.Get_size(), 0.5, h_relative=True)
+        ids = local_particles(particle_boxes(sample), owner, comm.Get_rank(), LOCAL_MARGIN)
+        particles = sample.mesh(0.5, order=1, h_relative=True, ids=ids)
+        return Run.from_config(cfg, particles=particles, name="tiny", comm=comm, share=ParticleShare(owner, comm))
+    particles = sample.mesh(0.5, order=1, h_relative=True)
     return Run.from_config(cfg, particles=particles, name="tiny", comm=comm)
 
 
@@ -99,7 +113,7 @@ def main(out: str, mode: str, steps: int) -> None:
     comm = MPI.COMM_WORLD
     if mode in ("restart", "restart-migrated"):
         return restart(out, steps, comm, migrated=mode == "restart-migrated")
-    run = build("press" if mode.startswith("migrate") else mode, comm)
+    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, local=mode == "press-local")
     owners = []
     if mode == "migrate-renumbered" and run.partition is not None:
         d = run.contact.driver
@@ -132,18 +146,21 @@ def main(out: str, mode: str, steps: int) -> None:
     if run.partition is not None:
         pc = np.asarray(particles.particle_of_cell)
         per_cell = 1 if run.model.layout.degree == 1 else 8  # P2: 8 sub-tets per cell
-        pq = pc[run.contact.driver.pairs() // per_cell]
+        pq = particles.ids[pc[run.contact.driver.pairs() // per_cell]]  # the sample's particle numbers
         own = run.partition.owner[pq] == run.partition.rank
         rows_pq = np.concatenate([pq[own[:, 0]], pq[own[:, 1] & ~own[:, 0]][:, ::-1]])
         rows_pq = rows_pq[rows_pq[:, 0] != rows_pq[:, 1]]
         partners = np.concatenate([np.column_stack([np.full(len(r), k), r]) for k, r in enumerate(comm.allgather(rows_pq))])
+    held = np.array(comm.allgather((run.particles.n_particles, run.model.n_cells)))  # what each rank's model holds
+    mine = run.partition.owned_nodes if run.partition is not None else slice(None)
+    moved = comm.allreduce(float(np.linalg.norm(run.solver.x - run.model.layout.X, axis=1)[mine].max()), op=MPI.MAX)
     if comm.Get_rank() == 0:
         keys = sorted(rows[0])
         np.savez(out, keys=np.array(keys), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
                  migrations=np.array([run.migrations]), partners=partners, buffer=np.array([run.contact.buffer]),
-                 moved=np.array([np.linalg.norm(x - run.model.layout.X[:len(x)], axis=1).max()]),
+                 moved=np.array([moved]), held=held,
                  owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
 
 

@@ -538,6 +538,18 @@ class Driver : public core::ForceTerm {
         if (face_may_touch(e, j)) h = std::min(h, 3.0 * topo.elem_volume[static_cast<std::size_t>(e)] / topo.elem_area[static_cast<std::size_t>(4 * e + j)]);
     return h;
   }
+  /// The height 3V/A of each of those faces [m] and its element: the terms of mean_face_height,
+  /// for the whole model's mean from the ranks' models of some particles (fdem.physics.contact).
+  void face_heights(std::vector<std::int32_t>& elems, std::vector<double>& heights) const {
+    elems.clear();
+    heights.clear();
+    for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
+      for (int j = 0; j < 4; ++j)
+        if (face_may_touch(e, j)) {
+          elems.push_back(static_cast<std::int32_t>(e));
+          heights.push_back(3.0 * topo.elem_volume[static_cast<std::size_t>(e)] / topo.elem_area[static_cast<std::size_t>(4 * e + j)]);
+        }
+  }
   /// Mean height 3V/A over the same faces [m] (the default platen penalty is 8 eps_p / this).
   double mean_face_height() const {
     double s = 0.0;
