@@ -117,6 +117,7 @@ def test_ranks_that_hold_only_their_own_particles_and_a_halo_run_as_one_process_
     worst = (np.abs(h2 - h1) / scale).max(axis=0)
     assert worst.max() < 1e-10, {k: w for k, w in zip(keys, worst) if w >= 1e-10}
     assert local["ghosts"][0] > 0
+    assert "their migration is not done yet" in str(local["refused"])  # one message, not a wrong state
 
 
 def test_every_couple_of_a_rank_involves_only_particles_of_its_halo(pressed):

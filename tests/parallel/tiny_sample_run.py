@@ -152,6 +152,14 @@ def main(out: str, mode: str, steps: int) -> None:
         rows_pq = rows_pq[rows_pq[:, 0] != rows_pq[:, 1]]
         partners = np.concatenate([np.column_stack([np.full(len(r), k), r]) for k, r in enumerate(comm.allgather(rows_pq))])
     held = np.array(comm.allgather((run.particles.n_particles, run.model.n_cells)))  # what each rank's model holds
+    refused = ""
+    if mode == "press-local":  # such a run cannot migrate yet: one message
+        from fdem.errors import ConfigError
+
+        try:
+            run.migrate(next_rank(run))
+        except ConfigError as e:
+            refused = str(e)
     mine = run.partition.owned_nodes if run.partition is not None else slice(None)
     moved = comm.allreduce(float(np.linalg.norm(run.solver.x - run.model.layout.X, axis=1)[mine].max()), op=MPI.MAX)
     if comm.Get_rank() == 0:
@@ -160,7 +168,7 @@ def main(out: str, mode: str, steps: int) -> None:
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
                  migrations=np.array([run.migrations]), partners=partners, buffer=np.array([run.contact.buffer]),
-                 moved=np.array([moved]), held=held,
+                 moved=np.array([moved]), held=held, refused=np.array(refused),
                  owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
 
 
