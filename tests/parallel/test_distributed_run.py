@@ -120,6 +120,14 @@ def test_ranks_that_hold_only_their_own_particles_and_a_halo_run_as_one_process_
     assert "their migration is not done yet" in str(local["refused"])  # one message, not a wrong state
 
 
+def test_a_halo_that_misses_particles_a_rank_comes_near_stops_the_run_with_one_message(tmp_path):
+    """Without a halo a rank's model lacks particles within the search buffer of its own: the
+    search that finds one stops the job (MPI_Abort, exit 2) naming the problem."""
+    p = mpirun(2, SCRIPT, tmp_path / "thin.npz", "press-local-thin", 300, cwd=tmp_path)
+    assert p.returncode != 0 and not (tmp_path / "thin.npz").exists()
+    assert "its halo is too small" in p.stdout + p.stderr
+
+
 def test_every_couple_of_a_rank_involves_only_particles_of_its_halo(pressed):
     """The particles a rank's model will hold (fdem.parallel.local_model): its own, and those
     whose boxes come within a margin of its own ones'. In the tiny press every couple of a rank's

@@ -18,6 +18,7 @@ sets     pressed by prescribed node sets instead of platens (`[boundary]`: the n
          of the bottom held, those within 3 mm of the top moving down at 3 m/s)
 press-local  as press, each rank holding only its own particles and those within 3 mm of them
          (fdem.parallel.local_model: split before meshing, each rank meshing its part)
+press-local-thin  the same with no halo: a rank's model then misses particles its own come near
 migrate-renumbered  as migrate, the ranks naming the nodes and contact elements they exchange
          by other numbers than the model's (3 n + 1, 2 e + 5: as models of some of the particles
          would), the same on every rank
@@ -45,7 +46,7 @@ SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 LOCAL_MARGIN = 3e-3  # m: the halo of a rank's model (press-local): the contact buffer (1.3 mm) and the run's moves
 
 
-def build(mode: str, comm, local: bool = False) -> Run:
+def build(mode: str, comm, margin: float | None = None) -> Run:
     sets = ["mesh.order=1", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
             "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1"]
     if mode == "press":
@@ -61,12 +62,13 @@ def build(mode: str, comm, local: bool = False) -> Run:
         cfg["platens"] = {"bottom": {**PLATEN.defaults(), "at": "z_min"},
                           "top": {**PLATEN.defaults(), "at": "z_max", "velocity": [0.0, 0.0, -3.0]}}
     sample = sample_mod.load(SAMPLE)
-    if local:
+    if margin is not None:  # each rank its own particles and those within `margin` of them
         from fdem.parallel.blocks import ParticleShare
         from fdem.parallel.local_model import local_particles, particle_boxes, split_sample
 
         owner = split_sample(sample, comm.Get_size(), 0.5, h_relative=True)
-        ids = local_particles(particle_boxes(sample), owner, comm.Get_rank(), LOCAL_MARGIN)
+        ids = (local_particles(particle_boxes(sample), owner, comm.Get_rank(), margin) if margin >= 0
+               else np.flatnonzero(owner == comm.Get_rank()))  # no halo at all
         particles = sample.mesh(0.5, order=1, h_relative=True, ids=ids)
         return Run.from_config(cfg, particles=particles, name="tiny", comm=comm, share=ParticleShare(owner, comm))
     particles = sample.mesh(0.5, order=1, h_relative=True)
@@ -113,7 +115,8 @@ def main(out: str, mode: str, steps: int) -> None:
     comm = MPI.COMM_WORLD
     if mode in ("restart", "restart-migrated"):
         return restart(out, steps, comm, migrated=mode == "restart-migrated")
-    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, local=mode == "press-local")
+    margin = {"press-local": LOCAL_MARGIN, "press-local-thin": -1.0}.get(mode)
+    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, margin)
     owners = []
     if mode == "migrate-renumbered" and run.partition is not None:
         d = run.contact.driver
@@ -173,4 +176,7 @@ def main(out: str, mode: str, steps: int) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 1500)
+    from fdem.parallel.partition import abort_on_error
+
+    with abort_on_error(MPI.COMM_WORLD):  # a failing rank ends the job (the others would wait for it)
+        main(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 1500)

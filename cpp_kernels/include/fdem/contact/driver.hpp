@@ -277,6 +277,17 @@ class Driver : public core::ForceTerm {
     node_ids_ = n_nodes ? parallel::GlobalIds::table(node_global, n_nodes, "contact nodes") : parallel::GlobalIds::identity(topo.n_nodes);
     elem_ids_ = n_elems ? parallel::GlobalIds::table(elem_global, n_elems, "contact elements") : parallel::GlobalIds::identity(topo.n_elems);
   }
+  /// held[r * n_particles + p]: rank r's model holds this model's particle p (the ranks' models
+  /// hold their own particles and a halo: fdem.parallel.local_model). At a search an element
+  /// goes to the ranks whose particles it comes near and that hold it; near a rank that does not
+  /// hold it, the search stops with a message (the halo is too small). Never set: all hold all.
+  void set_held(const std::uint8_t* held, std::ptrdiff_t n_ranks, std::ptrdiff_t n_particles) {
+    if (n_ranks != comm_.size() || n_particles != n_topo_particles())
+      throw std::invalid_argument("contact: set_held needs (ranks " + std::to_string(comm_.size()) + ") x (particles " +
+                                  std::to_string(n_topo_particles()) + ") flags");
+    held_.assign(held, held + n_ranks * n_particles);
+    n_held_particles_ = n_particles;
+  }
   bool distributed() const { return distributed_; }
   int rank() const { return comm_.rank(); }
   std::size_t n_ghost_nodes() const { return halo_.n_ghost(); }
@@ -698,6 +709,8 @@ class Driver : public core::ForceTerm {
   std::vector<std::int32_t> cie_owner_, cie_global_;   // [cie] rank; [this rank's CIE] topology CIE
   std::vector<std::int32_t> cie_place_;                // [cie] place among its owner's flags (empty: increasing order)
   parallel::GlobalIds node_ids_, elem_ids_;            // the whole model's numbers (set_global_numbers)
+  std::vector<std::uint8_t> held_;                     // [rank][particle] rank's model holds it (set_held; empty: all)
+  std::ptrdiff_t n_held_particles_ = 0;
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
   double own_box_[6] = {0, 0, 0, 0, 0, 0};                // box of this rank's active elements at the last search
   std::vector<std::uint32_t> fresh_;                      // [node] stamp of the search that last received it
@@ -754,23 +767,57 @@ class Driver : public core::ForceTerm {
           own_box_[3 + d] = std::max(own_box_[3 + d], a[3 + d]);
         }
       }
+    // and the box of each of its particles' active elements: an element can pair with another
+    // rank's only if it comes within the buffer of one of that rank's particles' boxes
+    std::vector<double> pbox;
+    {
+      std::vector<std::int32_t> slot(static_cast<std::size_t>(n_topo_particles()), -1);
+      for (std::int32_t e : topo.active)
+        if (owned(e)) {
+          double a[6];
+          elem_box(x, e, a);
+          std::int32_t& k = slot[static_cast<std::size_t>(particle_of(e))];
+          if (k < 0) {
+            k = static_cast<std::int32_t>(pbox.size() / 6);
+            pbox.insert(pbox.end(), a, a + 6);
+          }
+          double* b = &pbox[6 * static_cast<std::size_t>(k)];
+          for (int d = 0; d < 3; ++d) b[d] = std::min(b[d], a[d]), b[3 + d] = std::max(b[3 + d], a[3 + d]);
+        }
+    }
+    std::vector<int> nbox;
     const std::vector<double> boxes = comm_.allgatherv(std::vector<double>(own_box_, own_box_ + 6));
+    const std::vector<double> pboxes = comm_.allgatherv(pbox, &nbox);
     std::vector<std::vector<std::int32_t>> ids(static_cast<std::size_t>(size));
     std::vector<std::vector<double>> vals(static_cast<std::size_t>(size));
     std::vector<std::int32_t> mark(static_cast<std::size_t>(topo.n_nodes), 0);  // r + 1: listed for rank r
+    std::size_t first_box = 0;
     for (int r = 0; r < size; ++r) {
+      const std::size_t n_r = static_cast<std::size_t>(nbox[static_cast<std::size_t>(r)]) / 6;
+      const double* P = pboxes.data() + first_box;
+      first_box += 6 * n_r;
       if (r == me) continue;
       const double* B = &boxes[6 * static_cast<std::size_t>(r)];
       std::vector<std::int32_t>& out = ids[static_cast<std::size_t>(r)];
-      for (std::int32_t e : topo.active)
-        if (owned(e) && near_box(x, e, B))
-          for (int k = 0; k < 4; ++k) {
+      for (std::int32_t e : topo.active) {
+        if (!owned(e)) continue;
+        double a[6];
+        elem_box(x, e, a);
+        if (!boxes_near(a, B)) continue;
+        bool near = false;
+        for (std::size_t k = 0; k < n_r && !near; ++k) near = boxes_near(a, P + 6 * k);
+        if (!near) continue;
+        if (!held_by(r, particle_of(e)))
+          throw std::runtime_error("contact: an element of this rank's particle " + std::to_string(particle_of(e)) + " came within the search " +
+                                   "buffer of rank " + std::to_string(r) + "'s particles, whose model does not hold it (its halo is too small)");
+        for (int k = 0; k < 4; ++k) {
             const std::int32_t n = topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)];
-            if (mark[static_cast<std::size_t>(n)] != r + 1) {
-              mark[static_cast<std::size_t>(n)] = r + 1;
-              out.push_back(n);
-            }
+          if (mark[static_cast<std::size_t>(n)] != r + 1) {
+            mark[static_cast<std::size_t>(n)] = r + 1;
+            out.push_back(n);
           }
+        }
+      }
       for (std::int32_t n : out)
         for (const double* src : {x, v})
           for (int d = 0; d < 3; ++d) vals[static_cast<std::size_t>(r)].push_back(src[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
@@ -806,9 +853,22 @@ class Driver : public core::ForceTerm {
   bool near_box(const double* x, std::int32_t e, const double* B) const {
     double a[6];
     elem_box(x, e, a);
+    return boxes_near(a, B);
+  }
+  bool boxes_near(const double* a, const double* B) const {
     bool near = true;
     for (int d = 0; d < 3; ++d) near = near && a[d] <= B[3 + d] + params.buffer && a[3 + d] >= B[d] - params.buffer;
     return near;
+  }
+  std::int32_t particle_of(std::int32_t e) const { return topo.particle[static_cast<std::size_t>(topo.cell_of(e))]; }
+  std::ptrdiff_t n_topo_particles() const {
+    std::int32_t pmax = -1;
+    for (std::int32_t p : topo.particle) pmax = std::max(pmax, p);
+    return pmax + 1;
+  }
+  // Does rank r's model hold this model's particle p (set_held; every particle if never set)?
+  bool held_by(int r, std::int32_t p) const {
+    return held_.empty() || held_[static_cast<std::size_t>(r) * static_cast<std::size_t>(n_held_particles_) + static_cast<std::size_t>(p)];
   }
   // After a search: the ghost nodes this rank reads, from their owners, every step.
   void build_halo() {
