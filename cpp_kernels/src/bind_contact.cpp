@@ -108,6 +108,8 @@ void bind_contact(py::module_ m) {
       .def_property_readonly("buffer", [](const contact::Driver& d) { return d.params.buffer; })
       .def_property_readonly("mean_face_height", &contact::Driver::mean_face_height)
       .def_property_readonly("min_face_height", &contact::Driver::min_face_height)
+      .def("set_min_face_height", &contact::Driver::set_min_face_height, py::arg("h"),
+           "the whole model's min face height [m] (a model of some of its particles)")
       .def("face_heights", [](const contact::Driver& d) {
             std::vector<std::int32_t> e;
             std::vector<double> h;

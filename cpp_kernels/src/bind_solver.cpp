@@ -80,17 +80,29 @@ void bind_solver(py::module_ m) {
             require(v.size() == s.n_dofs(), "velocity must be (n_nodes, 3)");
             s.set_velocity(v.data());
           })
-      .def("highest_frequency", [](solver::ExplicitSolver& s, int max_iterations, double rel_tol) {
+      .def("highest_frequency", [](solver::ExplicitSolver& s, int max_iterations, double rel_tol, const parallel::Communicator* comm,
+                                   std::optional<carray<std::uint8_t>> books, std::optional<carray<std::int32_t>> node_global, double extent) {
             require(max_iterations > 0, "max_iterations must be positive");
             require(rel_tol > 0.0, "rel_tol must be positive");
-            const solver::FrequencyEstimate e = solver::highest_frequency(s.blocks, s.terms, s.mass, s.x, max_iterations, rel_tol);
+            solver::Distributed dist;
+            const bool split = comm != nullptr;
+            if (split) {
+              require(books && node_global && books->size() == s.n_nodes() && node_global->size() == s.n_nodes(),
+                      "on MPI ranks: books and node_global need one value per node");
+              require(extent > 0.0, "on MPI ranks: the whole model's extent must be > 0");
+              dist = {comm, books->data(), node_global->data(), extent};
+            }
+            const solver::FrequencyEstimate e =
+                solver::highest_frequency(s.blocks, s.terms, s.mass, s.x, max_iterations, rel_tol, split ? &dist : nullptr);
             py::dict d;
-            d["ritz"] = e.ritz; d["residual"] = e.residual; d["weyl"] = e.weyl;
+            d["ritz"] = e.ritz; d["residual"] = e.residual; d["weyl"] = e.weyl; d["weyl_terms"] = e.weyl_terms;
             d["iterations"] = e.iterations; d["converged"] = e.converged;
             return d;
-          }, py::arg("max_iterations") = 300, py::arg("rel_tol") = 1e-3,
+          }, py::arg("max_iterations") = 300, py::arg("rel_tol") = 1e-3, py::arg("comm") = nullptr, py::arg("books") = py::none(),
+          py::arg("node_global") = py::none(), py::arg("extent") = 0.0,
           "omega_max^2 of the assembled M^-1 K at the current positions by Lanczos (solver/stable_step.hpp): "
-          "ritz, residual, weyl (bounds of the terms without a stiffness model), iterations, converged")
+          "ritz, residual, weyl (bounds of the terms without a stiffness model), iterations, converged; on MPI ranks "
+          "that each hold some of the particles: comm, the nodes each rank books, their global numbers, the whole extent")
       .def("initialise", &solver::ExplicitSolver::initialise)
       .def("save", [](const solver::ExplicitSolver& s) {
             core::Archive a;

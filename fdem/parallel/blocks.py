@@ -224,7 +224,11 @@ class LocalNumbering:
     def per_particle(self, values: np.ndarray) -> np.ndarray:
         """(n_particles, ...) the whole sample's rows of a per-particle quantity of which this
         model has one row per particle (its own rows are the ones that count)."""
-        return np.asarray(values) if self.share is None else self.share.per_particle(self.ids, values)
+        if self.share is None:
+            if not self.is_whole:
+                raise ValueError("a model of some of the particles needs its ParticleShare to gather per-particle facts")
+            return np.asarray(values)
+        return self.share.per_particle(self.ids, values)
 
     def global_indices(self, kind: str) -> np.ndarray:
         """(k,) int64: the whole model's number of each of this model's `kind` entities."""

@@ -178,9 +178,10 @@ class CohesiveModel(Term):
 
     @property
     def kernel(self):
-        # an MPI rank's share is installed even when empty: a migration may bring CIEs to it
-        # (the solver's terms stay the same on every rank and through every migration)
-        return self.elements if self.n_cie or (self.whole is not None and self.whole.n_cie) else None
+        # an MPI rank's share is installed even when empty: a migration may bring CIEs to it, and
+        # a rank's model of some particles may hold none (the solver's terms stay the same on
+        # every rank and through every migration)
+        return self.elements if self.n_cie or self.whole is not None else None
 
     @property
     def n_cie(self) -> int:

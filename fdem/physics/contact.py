@@ -276,22 +276,26 @@ def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | 
         if n_part < len(X):  # and the nodes of no cell (a membrane): on every rank alike
             lo, hi = np.minimum(lo, X[n_part:].min(axis=0)), np.maximum(hi, X[n_part:].max(axis=0))
         extent = (lo, hi)
-        h_mean = mean_face_height(driver, pc, 1 if layout.degree == 1 else 8, numbering)
+        h_mean, h_min = face_heights(driver, pc, 1 if layout.degree == 1 else 8, numbering)
+        if h_min > 0:
+            driver.set_min_face_height(h_min)  # the stable step's stiffness model and bound use it
     model.platens = platens_mod.build_platens(driver, X, eps_p, platens_cfg or {}, extent=extent, h_mean=h_mean)
     return model
 
 
-def mean_face_height(driver, particle_of_cell: np.ndarray, per_cell: int, numbering) -> float:
-    """The whole model's mean height 3V/A of the faces that are or may become contact surface
-    (contact::Driver::mean_face_height) from a model of some of its particles: per particle a
-    correctly rounded sum, gathered from the particles' owners [m]."""
+def face_heights(driver, particle_of_cell: np.ndarray, per_cell: int, numbering) -> tuple[float, float]:
+    """The whole model's mean and least height 3V/A of the faces that are or may become contact
+    surface (contact::Driver::mean_face_height, min_face_height) from a model of some of its
+    particles: per particle a correctly rounded sum and a min, gathered from the particles'
+    owners [m] (0, 0 without such faces)."""
     elems, heights = driver.face_heights()
     n = len(numbering.ids)
     p = np.asarray(particle_of_cell)[elems // per_cell]
     order = np.argsort(p, kind="stable")
     first = np.searchsorted(p[order], np.arange(n + 1))
     sums = np.array([math.fsum(heights[order[a:b]]) for a, b in zip(first[:-1], first[1:])])
+    mins = np.array([heights[order[a:b]].min() if b > a else np.inf for a, b in zip(first[:-1], first[1:])])
     counts = np.diff(first)
-    sums, counts = numbering.per_particle(sums), numbering.per_particle(counts)
+    sums, mins, counts = numbering.per_particle(sums), numbering.per_particle(mins), numbering.per_particle(counts)
     total = int(counts.sum())
-    return math.fsum(sums) / total if total else 0.0
+    return (math.fsum(sums) / total, float(mins.min())) if total else (0.0, 0.0)

@@ -128,7 +128,11 @@ class Run:
         self.terms: list[Term] = [model] + [t for t in terms if t is not None] + ([node_sets] if node_sets else [])
         time = {**TIME.defaults(), **time}  # a partial section takes the defaults for the rest
         self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:])
-        self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"])
+        numbering = getattr(model, "numbering", None)
+        # the ranks' models each hold some of the particles (their own and a halo), as every rank was told
+        some = numbering is not None and numbering.share is not None
+        if not some:  # the whole model's step, the same on every rank (a rank's model of some particles: below, from the ranks')
+            self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"])
         # MPI ranks (fdem.parallel): the time step above is the whole model's, the same on every
         # rank; the solver then keeps this rank's cells, and every term its own share
         self.partition = None
@@ -137,10 +141,10 @@ class Run:
             self.migrate_every = 0  # prescribed particle nodes keep their rank: no migration (and the same searches on any rank count)
         self.comm = comm  # an MPI-capable run (also of one rank): its search schedule is that of any rank count
         self.migrations = 0  # migrations of the run (a resumed run: since it began; checkpointed)
-        numbering = getattr(model, "numbering", None)
-        some = numbering is not None and not numbering.is_whole  # a model of some of the particles (an MPI rank's own and halo)
-        if some and (comm is None or comm.Get_size() < 2 or numbering.share is None):
+        if some and (comm is None or comm.Get_size() < 2):
             raise ConfigError("run: the model holds some of the particles; it runs on the MPI ranks that hold the others")
+        if some:  # such runs keep their first split: the halo covers the run's moves (a search that finds otherwise stops it)
+            self.migrate_every = 0
         if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
             from fdem.parallel.partition import Partition
 
@@ -159,6 +163,8 @@ class Run:
             for k, t in enumerate(installed):
                 if t.shared and part.rank != 0:
                     self.solver.set_term_weight(k, 0.0)
+            if some:
+                self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"], part)
         self.dt_stable = bulk_mod.critical_step(self.step_estimate.omega2, model.bulk_viscosity)
         dt_user = time["dt"]
         if dt_user > self.dt_stable:
@@ -213,6 +219,9 @@ class Run:
             contact = contact_mod.build_contact(model, particles, con, cfg.get("platens", {}), cohesive,
                                                 phi_f_deg=cfg["cohesive"]["phi_f_deg"] if "cohesive" in cfg else 30.0)
             platens = contact.platens
+        if share is not None and cfg.get("boundary"):
+            raise ConfigError("run: [boundary] node sets select by the model's box; on ranks that each hold some of the "
+                              "particles they are not done yet (docs/parallel.md)")
         sets = NodeSets(model.layout.X, cfg.get("boundary", {}))
         return cls(model, [cohesive, contact, platens], time=cfg["time"], damping=damping,
                    gravity=cfg.get("loading", {}).get("gravity", (0.0, 0.0, 0.0)), threads=cfg["run"]["threads"],
@@ -363,6 +372,9 @@ class Run:
         return Every(every, record, "history")
 
     def fields_action(self, every: int, series: output.FieldSeries, pvd) -> Every:
+        if self.partition is not None and self.partition.numbering is not None:
+            raise ConfigError("run: ParaView fields of ranks that each hold some of the particles are not done yet "
+                              "(docs/parallel.md); output.field_interval = -1")
         def write(run):
             series.write(run.solver.time, run.model.layout.X, run.positions(), run.velocities(), run.cell_fields())
             pvd.write_text(series.pvd_text())

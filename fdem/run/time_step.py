@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 # Lanczos gives theta <= lambda_max; an eigenvalue lies within the residual r of theta, and the
 # run stops at r <= 1e-3 theta. The margin covers a top eigenvalue that the start vector barely
 # sees (the test finds theta + r within 1e-3 of the dense solve's largest eigenvalue).
@@ -37,12 +39,42 @@ class StepEstimate:
                 "lanczos_iterations": self.iterations, "lanczos_converged": self.converged}
 
 
-def estimate(model, terms, solver, method: str) -> StepEstimate:
+def estimate(model, terms, solver, method: str, partition=None) -> StepEstimate:
     """omega_max^2 of a run: model the BulkModel, terms its other terms (fdem Terms), solver the
-    ExplicitSolver built on them (at its current positions)."""
-    bounds = model.omega2() + sum(t.omega2(model.mass) for t in terms)
+    ExplicitSolver built on them (at its current positions). partition: MPI ranks whose models
+    each hold some of the particles (fdem.parallel.partition.Partition with a numbering; the
+    solver and terms distributed): the whole model's estimate, the same bits as one process
+    (every bound is a max over elements or nodes: the max over the ranks; the Lanczos dot
+    products are correctly rounded over the ranks)."""
+    split = partition is not None and partition.numbering is not None
+    own = [model.omega2()] + [t.omega2(model.mass) for t in terms]
+    if split:  # each bound's max over the ranks (one exchange: the ranks' term lists are alike)
+        own = list(np.max(np.array(partition.comm.allgather(own), dtype=float), axis=0))
+    bounds = own[0] + sum(own[1:])
     if method == "bounds":
         return StepEstimate(bounds, bounds, method)
-    r = solver.highest_frequency(LANCZOS_MAX_ITERATIONS, LANCZOS_TOL)
-    assembled = (1.0 + LANCZOS_MARGIN) * (r["ritz"] + r["residual"]) + r["weyl"]
+    if split:
+        flags = partition.node_flags()
+        books = ((flags == 1) | ((flags == 2) & (partition.rank == 0))).astype(np.uint8)
+        nodes, _ = partition.node_numbers(len(flags))
+        r = solver.highest_frequency(LANCZOS_MAX_ITERATIONS, LANCZOS_TOL, comm=partition.kernel, books=books,
+                                     node_global=nodes.astype(np.int32), extent=whole_extent(model))
+        # the terms without a stiffness model: each its bound's max over the ranks
+        weyl = float(np.sum(np.max(np.array(partition.comm.allgather(list(r["weyl_terms"])), dtype=float), axis=0)))
+    else:
+        r = solver.highest_frequency(LANCZOS_MAX_ITERATIONS, LANCZOS_TOL)
+        weyl = r["weyl"]
+    assembled = (1.0 + LANCZOS_MARGIN) * (r["ritz"] + r["residual"]) + weyl
     return StepEstimate(min(assembled, bounds), bounds, method, int(r["iterations"]), bool(r["converged"]))
+
+
+def whole_extent(model) -> float:
+    """The largest side of the whole model's box [m] (its particles' nodes from the numbering's
+    blocks, and the nodes of no cell that every rank holds), as the Lanczos estimate takes it."""
+    num = model.numbering
+    lo, hi = num.whole.extent()
+    X = model.layout.X
+    n_part = len(num.global_indices("nodes"))
+    if n_part < len(X):
+        lo, hi = np.minimum(lo, X[n_part:].min(axis=0)), np.maximum(hi, X[n_part:].max(axis=0))
+    return float((hi - lo).max())

@@ -120,6 +120,21 @@ def test_ranks_that_hold_only_their_own_particles_and_a_halo_run_as_one_process_
     assert "their migration is not done yet" in str(local["refused"])  # one message, not a wrong state
 
 
+def test_ranks_holding_some_particles_estimate_the_time_step_of_one_process_bitwise(tmp_path):
+    """Only particles 1, 11 and 12 breakable (the others merged: continuous inside; one rank's
+    model holds none of the three, so it has no CIE) and time.dt = 0: the Lanczos estimate runs
+    over the ranks (each its own dofs, correctly rounded dot products, the bounds' max over the
+    ranks) and gives the one process's step to the bit; the node positions follow bitwise."""
+    one, local = run_tiny(tmp_path, 1, "press-some", 1500), run_tiny(tmp_path, 2, "press-local-some", 1500)
+    assert one["dt"][0] == local["dt"][0] and one["omega2"][0] == local["omega2"][0]
+    assert 1e-9 < one["dt"][0] < 1e-7
+    np.testing.assert_array_equal(local["x"], one["x"])
+    col = {k: i for i, k in enumerate(one["keys"])}
+    for k in ("contact_touching", "contact_pairs", "broken_cie"):
+        np.testing.assert_array_equal(local["history"][:, col[k]], one["history"][:, col[k]], err_msg=k)
+    assert one["history"][-1, col["contact_touching"]] > 100
+
+
 def test_a_halo_that_misses_particles_a_rank_comes_near_stops_the_run_with_one_message(tmp_path):
     """Without a halo a rank's model lacks particles within the search buffer of its own: the
     search that finds one stops the job (MPI_Abort, exit 2) naming the problem."""

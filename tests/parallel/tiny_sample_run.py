@@ -19,6 +19,9 @@ sets     pressed by prescribed node sets instead of platens (`[boundary]`: the n
 press-local  as press, each rank holding only its own particles and those within 3 mm of them
          (fdem.parallel.local_model: split before meshing, each rank meshing its part)
 press-local-thin  the same with no halo: a rank's model then misses particles its own come near
+press-some, press-local-some  press, and press-local, with only particles 1, 11 and 12 breakable
+         (particles of no CIE merged: a continuous layout inside them; a rank's model may hold no
+         CIE) and the time step estimated (time.dt = 0: the Lanczos estimate over the ranks)
 migrate-renumbered  as migrate, the ranks naming the nodes and contact elements they exchange
          by other numbers than the model's (3 n + 1, 2 e + 5: as models of some of the particles
          would), the same on every rank
@@ -46,9 +49,9 @@ SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 LOCAL_MARGIN = 3e-3  # m: the halo of a rank's model (press-local): the contact buffer (1.3 mm) and the run's moves
 
 
-def build(mode: str, comm, margin: float | None = None) -> Run:
+def build(mode: str, comm, margin: float | None = None, extra: tuple = ()) -> Run:
     sets = ["mesh.order=1", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
-            "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1"]
+            "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1", *extra]
     if mode == "press":
         sets.append("loading.gravity=[0, 0, -2e5]")
     cfg = config.load(BREAKAGE, None, sets)
@@ -115,8 +118,10 @@ def main(out: str, mode: str, steps: int) -> None:
     comm = MPI.COMM_WORLD
     if mode in ("restart", "restart-migrated"):
         return restart(out, steps, comm, migrated=mode == "restart-migrated")
-    margin = {"press-local": LOCAL_MARGIN, "press-local-thin": -1.0}.get(mode)
-    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, margin)
+    margin = {"press-local": LOCAL_MARGIN, "press-local-thin": -1.0, "press-local-some": LOCAL_MARGIN}.get(mode)
+    # "-some": 3 breakable particles of the 19 (a rank's model may hold none), the step estimated (time.dt = 0)
+    extra = ('cohesive.breakable="1,11,12"', "time.dt=0") if mode.endswith("-some") else ()
+    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, margin, extra)
     owners = []
     if mode == "migrate-renumbered" and run.partition is not None:
         d = run.contact.driver
@@ -167,7 +172,7 @@ def main(out: str, mode: str, steps: int) -> None:
     moved = comm.allreduce(float(np.linalg.norm(run.solver.x - run.model.layout.X, axis=1)[mine].max()), op=MPI.MAX)
     if comm.Get_rank() == 0:
         keys = sorted(rows[0])
-        np.savez(out, keys=np.array(keys), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
+        np.savez(out, keys=np.array(keys), dt=np.array([run.dt]), omega2=np.array([run.step_estimate.omega2]), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
                  migrations=np.array([run.migrations]), partners=partners, buffer=np.array([run.contact.buffer]),

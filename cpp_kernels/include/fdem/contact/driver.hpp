@@ -543,11 +543,18 @@ class Driver : public core::ForceTerm {
   }
   /// Smallest height 3V/A over the faces that are, or may become, contact surface [m].
   double min_face_height() const {
+    if (hmin_whole_ > 0.0) return hmin_whole_;  // the whole model's (set_min_face_height)
     double h = std::numeric_limits<double>::infinity();
     for (std::ptrdiff_t e = 0; e < topo.n_elems; ++e)
       for (int j = 0; j < 4; ++j)
         if (face_may_touch(e, j)) h = std::min(h, 3.0 * topo.elem_volume[static_cast<std::size_t>(e)] / topo.elem_area[static_cast<std::size_t>(4 * e + j)]);
     return h;
+  }
+  /// The whole model's min_face_height, when this model holds some of its particles (the
+  /// stiffness model and bound of the stable step use it).
+  void set_min_face_height(double h) {
+    if (!(h > 0.0) || !std::isfinite(h)) throw std::invalid_argument("contact: the whole model's min face height must be > 0");
+    hmin_whole_ = h;
   }
   /// The height 3V/A of each of those faces [m] and its element: the terms of mean_face_height,
   /// for the whole model's mean from the ranks' models of some particles (fdem.physics.contact).
@@ -710,6 +717,7 @@ class Driver : public core::ForceTerm {
   std::vector<std::int32_t> cie_place_;                // [cie] place among its owner's flags (empty: increasing order)
   parallel::GlobalIds node_ids_, elem_ids_;            // the whole model's numbers (set_global_numbers)
   std::vector<std::uint8_t> held_;                     // [rank][particle] rank's model holds it (set_held; empty: all)
+  double hmin_whole_ = 0.0;                            // set_min_face_height (0: this model's own)
   std::ptrdiff_t n_held_particles_ = 0;
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
   double own_box_[6] = {0, 0, 0, 0, 0, 0};                // box of this rank's active elements at the last search
@@ -732,7 +740,7 @@ class Driver : public core::ForceTerm {
   // couple of this rank can involve; search_elements looks at no other).
   void refresh_remote(double* x, double* v, const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
     const int me = comm_.rank(), size = comm_.size();
-    if (topo.n_cie > 0) {
+    {  // every rank takes part, also one whose model has no CIEs (models of some particles)
       std::vector<std::uint8_t> flags;  // this rank's CIEs: bit 0 removed, bit 1 softened
       for (std::int32_t g : cie_global_)
         flags.push_back(static_cast<std::uint8_t>((removed[g] ? 1 : 0) | (softened && softened[g] ? 2 : 0)));
@@ -750,8 +758,10 @@ class Driver : public core::ForceTerm {
         removed_all_[static_cast<std::size_t>(k)] = f & 1;
         softened_all_[static_cast<std::size_t>(k)] = (f >> 1) & 1;
       }
-      topo.sync_removed(removed_all_.data(), n_removed);
-      if (softened) topo.sync_softened(softened_all_.data(), n_removed);
+      if (topo.n_cie > 0) {
+        topo.sync_removed(removed_all_.data(), n_removed);
+        if (softened) topo.sync_softened(softened_all_.data(), n_removed);
+      }
     }
     // the box of this rank's active elements, and every rank's
     for (int d = 0; d < 3; ++d) {

@@ -10,9 +10,12 @@
 // The Ritz value theta is a lower bound of lambda_max; theta + residual is returned too (an
 // eigenvalue lies within the residual ||D K D y - theta y|| of theta). The caller's margin and
 // cap: fdem.run.time_step (docs/performance.md, "Stable time step").
-// Determinism: serial loops in index order and a fixed start vector, so the estimate is the
-// same doubles for any thread count (the bulk's forces are themselves thread-independent).
-// Units: 1/s^2.
+// Determinism: serial loops in index order, a fixed start vector (from each dof's number in the
+// whole model) and correctly rounded dot products (core::RoundedSum), so the estimate is the
+// same doubles for any thread count, and, on MPI ranks that each hold some of the particles
+// (Distributed: each rank's dofs of its own nodes, the sums over the ranks exact), for any
+// number of ranks (the operator is block-diagonal over the particles: bulk, CIEs, contact faces
+// and wall act within one). Units: 1/s^2.
 #pragma once
 
 #include <Eigen/Dense>
@@ -24,7 +27,9 @@
 #include <vector>
 
 #include "fdem/bulk/elements.hpp"
+#include "fdem/core/rounded_sum.hpp"
 #include "fdem/core/term.hpp"
+#include "fdem/parallel/communicator.hpp"
 
 namespace fdem::solver {
 
@@ -32,6 +37,7 @@ struct FrequencyEstimate {
   double ritz = 0.0;        ///< largest Ritz value theta of the assembled operator [1/s^2]
   double residual = 0.0;    ///< ||D K D y - theta y|| of its Ritz vector y [1/s^2]
   double weyl = 0.0;        ///< sum of the bounds of the terms without a stiffness model [1/s^2]
+  std::vector<double> weyl_terms;  ///< [term] its bound if it has no stiffness model, else 0 [1/s^2]
   int iterations = 0;       ///< Lanczos steps taken
   bool converged = false;   ///< residual <= rel_tol * theta within max_iterations
 };
@@ -45,25 +51,46 @@ inline double start_component(std::uint64_t i) {
   z ^= z >> 31;
   return static_cast<double>(z >> 11) * 0x1.0p-52 - 1.0;
 }
-inline double dot(const std::vector<double>& a, const std::vector<double>& b) {
-  double s = 0.0;
-  for (std::size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
-  return s;
-}
 }  // namespace detail
+
+/// The estimate on MPI ranks that each hold some of the particles: the rank's own dofs (books[node]
+/// = 1: its own nodes, and on one rank the nodes of no cell), each node's number in the whole
+/// model, and the whole model's extent (the finite-difference step is relative to it).
+struct Distributed {
+  const parallel::Communicator* comm = nullptr;
+  const std::uint8_t* books = nullptr;       // [node]
+  const std::int32_t* node_global = nullptr;  // [node]
+  double extent = 0.0;                        // [m]
+};
 
 /// omega_max^2 of M^-1 K at positions x [n*3] for nodal masses mass [n] (see the header).
 inline FrequencyEstimate highest_frequency(std::vector<bulk::Elements>& blocks,
                                            const std::vector<std::shared_ptr<core::ForceTerm>>& terms,
                                            const std::vector<double>& mass, const std::vector<double>& x,
-                                           int max_iterations = 300, double rel_tol = 1e-3) {
+                                           int max_iterations = 300, double rel_tol = 1e-3, const Distributed* dist = nullptr) {
   const std::size_t ndof = x.size();
   FrequencyEstimate out;
+  const bool ranks = dist && dist->comm && !dist->comm->serial();
+  auto mine = [&](std::size_t i) { return !dist || !dist->books || dist->books[i / 3]; };
+  auto dot = [&](const std::vector<double>& a, const std::vector<double>& b) {  // correctly rounded: any split gives the same bits
+    core::RoundedSum s;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      if (mine(i)) s.add(a[i] * b[i]);
+    if (!ranks) return s.value();
+    core::RoundedSum all;
+    for (double p : dist->comm->allgatherv(s.partials())) all.add(p);
+    return all.value();
+  };
   std::vector<const core::ForceTerm*> with_model;
   std::vector<double> probe(ndof, 0.0), kv(ndof, 0.0);
   for (const auto& t : terms) {  // which terms have an operator (a call on zeros tells)
-    if (t->add_stiffness(probe.data(), kv.data())) with_model.push_back(t.get());
-    else out.weyl += t->omega2_bound(mass.data());
+    if (t->add_stiffness(probe.data(), kv.data())) {
+      with_model.push_back(t.get());
+      out.weyl_terms.push_back(0.0);
+    } else {
+      out.weyl_terms.push_back(t->omega2_bound(mass.data()));
+      out.weyl += out.weyl_terms.back();
+    }
   }
   std::vector<double> dinv(ndof);  // D = M^-1/2 per dof
   for (std::size_t i = 0; i < ndof; ++i) dinv[i] = 1.0 / std::sqrt(mass[i / 3]);
@@ -73,11 +100,13 @@ inline FrequencyEstimate highest_frequency(std::vector<bulk::Elements>& blocks,
     for (std::size_t i = static_cast<std::size_t>(d); i < ndof; i += 3) lo = std::min(lo, x[i]), hi = std::max(hi, x[i]);
     if (ndof) extent = std::max(extent, hi - lo);
   }
+  if (dist) extent = dist->extent;  // the whole model's
   std::vector<double> xp(ndof), xm(ndof), fp(ndof), fm(ndof);
   auto apply = [&](const std::vector<double>& q, std::vector<double>& w) {  // w = D K D q
     std::vector<double> u(ndof);
     double umax = 0.0;
     for (std::size_t i = 0; i < ndof; ++i) u[i] = dinv[i] * q[i], umax = std::max(umax, std::abs(u[i]));
+    if (ranks) dist->comm->max(&umax, 1);
     std::fill(w.begin(), w.end(), 0.0);
     if (!blocks.empty() && umax > 0.0 && extent > 0.0) {
       const double h = 1e-7 * extent / umax;  // central difference: O(h^2) and roundoff ~1e-16/1e-7
@@ -91,22 +120,25 @@ inline FrequencyEstimate highest_frequency(std::vector<bulk::Elements>& blocks,
       for (std::size_t i = 0; i < ndof; ++i) w[i] = (fp[i] - fm[i]) / (2.0 * h);
     }
     for (const core::ForceTerm* t : with_model) t->add_stiffness(u.data(), w.data());
-    for (std::size_t i = 0; i < ndof; ++i) w[i] *= dinv[i];
+    for (std::size_t i = 0; i < ndof; ++i) w[i] = mine(i) ? w[i] * dinv[i] : 0.0;  // another rank's dofs are its own
   };
-  if (ndof == 0) return out;
+  if (!ranks && ndof == 0) return out;
 
   std::vector<double> q(ndof), q_prev(ndof, 0.0), w(ndof);
-  for (std::size_t i = 0; i < ndof; ++i) q[i] = detail::start_component(i);
-  const double n0 = std::sqrt(detail::dot(q, q));
+  for (std::size_t i = 0; i < ndof; ++i) {
+    const std::uint64_t g = dist && dist->node_global ? 3 * static_cast<std::uint64_t>(dist->node_global[i / 3]) + i % 3 : i;
+    q[i] = mine(i) ? detail::start_component(g) : 0.0;
+  }
+  const double n0 = std::sqrt(dot(q, q));
   for (double& e : q) e /= n0;
   std::vector<double> alpha, beta;  // T_k: diagonal alpha, off-diagonal beta
   double beta_prev = 0.0;
   for (int k = 0; k < max_iterations; ++k) {
     apply(q, w);
     for (std::size_t i = 0; i < ndof; ++i) w[i] -= beta_prev * q_prev[i];
-    const double a = detail::dot(q, w);
+    const double a = dot(q, w);
     for (std::size_t i = 0; i < ndof; ++i) w[i] -= a * q[i];
-    const double b = std::sqrt(detail::dot(w, w));
+    const double b = std::sqrt(dot(w, w));
     alpha.push_back(a);
     out.iterations = k + 1;
     // Ritz pair of T_k: theta and the last component s of its eigenvector; residual = b |s|.
