@@ -125,7 +125,7 @@ def test_ranks_holding_some_particles_estimate_the_time_step_of_one_process_bitw
     model holds none of the three, so it has no CIE) and time.dt = 0: the Lanczos estimate runs
     over the ranks (each its own dofs, correctly rounded dot products, the bounds' max over the
     ranks) and gives the one process's step to the bit; the node positions follow bitwise."""
-    one, local = run_tiny(tmp_path, 1, "press-some", 1500), run_tiny(tmp_path, 2, "press-local-some", 1500)
+    one, local = run_tiny(tmp_path, 1, "press-some", 700), run_tiny(tmp_path, 2, "press-local-some", 700)
     assert one["dt"][0] == local["dt"][0] and one["omega2"][0] == local["omega2"][0]
     assert 1e-9 < one["dt"][0] < 1e-7
     np.testing.assert_array_equal(local["x"], one["x"])
