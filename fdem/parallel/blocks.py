@@ -87,9 +87,17 @@ def edge_length_sums(X: np.ndarray, cell_nodes: np.ndarray, particle_of_cell: np
     x = X[cell_nodes[:, :4]]
     i, j = np.triu_indices(4, 1)
     lengths = np.linalg.norm(x[:, i] - x[:, j], axis=2)  # (n_cells, 6)
-    order = np.argsort(particle_of_cell, kind="stable")
-    first = np.searchsorted(np.asarray(particle_of_cell)[order], np.arange(n_particles + 1))
-    return np.array([math.fsum(lengths[order[a:b]].ravel()) for a, b in zip(first[:-1], first[1:])])
+    return per_particle(lengths, particle_of_cell, n_particles, math.fsum)
+
+
+def per_particle(values: np.ndarray, particle: np.ndarray, n_particles: int, reduce) -> np.ndarray:
+    """(n_particles,): reduce (math.fsum, min, ...) of the values (rows, one per entry of
+    `particle`) of each particle, independent of their order when reduce is (fsum, min, max);
+    a particle without values gets reduce([])."""
+    values = np.asarray(values)
+    order = np.argsort(particle, kind="stable")
+    first = np.searchsorted(np.asarray(particle)[order], np.arange(n_particles + 1))
+    return np.array([reduce(values[order[a:b]].ravel().tolist()) for a, b in zip(first[:-1], first[1:])], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -220,6 +228,15 @@ class LocalNumbering:
     @property
     def is_whole(self) -> bool:
         return len(self.ids) == self.whole.n_particles
+
+    def extent(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of the whole model's nodes [m]: its particles' (the blocks' boxes) and the
+        nodes of no cell after them in this model's X (a membrane: every rank holds them)."""
+        lo, hi = self.whole.extent()
+        n_part = len(self.global_indices("nodes"))
+        if n_part < len(X):
+            lo, hi = np.minimum(lo, X[n_part:].min(axis=0)), np.maximum(hi, X[n_part:].max(axis=0))
+        return lo, hi
 
     def per_particle(self, values: np.ndarray) -> np.ndarray:
         """(n_particles, ...) the whole sample's rows of a per-particle quantity of which this

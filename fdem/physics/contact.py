@@ -271,11 +271,7 @@ def build_contact(bulk_model, particles, contact_cfg: dict, platens_cfg: dict | 
     model = ContactModel(driver=driver, eps_p=eps_p, kt_ratio=contact_cfg["kt_ratio"], buffer=buffer, friction=fr)
     extent = h_mean = None
     if numbering is not None:  # the whole model's box and mean face height (docs/parallel.md)
-        n_part = len(numbering.global_indices("nodes"))
-        lo, hi = numbering.whole.extent()
-        if n_part < len(X):  # and the nodes of no cell (a membrane): on every rank alike
-            lo, hi = np.minimum(lo, X[n_part:].min(axis=0)), np.maximum(hi, X[n_part:].max(axis=0))
-        extent = (lo, hi)
+        extent = numbering.extent(X)
         h_mean, h_min = face_heights(driver, pc, 1 if layout.degree == 1 else 8, numbering)
         if h_min > 0:
             driver.set_min_face_height(h_min)  # the stable step's stiffness model and bound use it
@@ -288,14 +284,14 @@ def face_heights(driver, particle_of_cell: np.ndarray, per_cell: int, numbering)
     surface (contact::Driver::mean_face_height, min_face_height) from a model of some of its
     particles: per particle a correctly rounded sum and a min, gathered from the particles'
     owners [m] (0, 0 without such faces)."""
+    from fdem.parallel.blocks import per_particle
+
     elems, heights = driver.face_heights()
     n = len(numbering.ids)
     p = np.asarray(particle_of_cell)[elems // per_cell]
-    order = np.argsort(p, kind="stable")
-    first = np.searchsorted(p[order], np.arange(n + 1))
-    sums = np.array([math.fsum(heights[order[a:b]]) for a, b in zip(first[:-1], first[1:])])
-    mins = np.array([heights[order[a:b]].min() if b > a else np.inf for a, b in zip(first[:-1], first[1:])])
-    counts = np.diff(first)
+    sums = per_particle(heights, p, n, math.fsum)
+    mins = per_particle(heights, p, n, lambda h: min(h, default=math.inf))
+    counts = np.bincount(p, minlength=n)
     sums, mins, counts = numbering.per_particle(sums), numbering.per_particle(mins), numbering.per_particle(counts)
     total = int(counts.sum())
     return (math.fsum(sums) / total, float(mins.min())) if total else (0.0, 0.0)

@@ -71,10 +71,5 @@ def estimate(model, terms, solver, method: str, partition=None) -> StepEstimate:
 def whole_extent(model) -> float:
     """The largest side of the whole model's box [m] (its particles' nodes from the numbering's
     blocks, and the nodes of no cell that every rank holds), as the Lanczos estimate takes it."""
-    num = model.numbering
-    lo, hi = num.whole.extent()
-    X = model.layout.X
-    n_part = len(num.global_indices("nodes"))
-    if n_part < len(X):
-        lo, hi = np.minimum(lo, X[n_part:].min(axis=0)), np.maximum(hi, X[n_part:].max(axis=0))
+    lo, hi = model.numbering.extent(model.layout.X)
     return float((hi - lo).max())

@@ -112,6 +112,8 @@ class Driver : public core::ForceTerm {
     topo.setup(n_nodes, X, cells, nn, n_cells, vertex_ids, particle, ext_cells, ext_faces, n_ext, cie_cells, n_cie);
     node_ids_ = parallel::GlobalIds::identity(topo.n_nodes);
     elem_ids_ = parallel::GlobalIds::identity(topo.n_elems);
+    n_particles_ = 0;
+    for (std::int32_t q : topo.particle) n_particles_ = std::max<std::ptrdiff_t>(n_particles_, q + 1);
     x_ref_.assign(X, X + 3 * n_nodes);
     bp_ = BroadPhase(p.buffer);
     kface_.resize(static_cast<std::size_t>(topo.n_elems));
@@ -234,9 +236,7 @@ class Driver : public core::ForceTerm {
   }
  private:
   void check_owners(const std::int32_t* particle_owner, std::ptrdiff_t n_particles, const parallel::Communicator& c) const {
-    std::int32_t pmax = -1;
-    for (std::int32_t p : topo.particle) pmax = std::max(pmax, p);
-    if (n_particles <= pmax) throw std::invalid_argument("contact: the partition has " + std::to_string(n_particles) + " particles, the topology " + std::to_string(pmax + 1));
+    if (n_particles < n_particles_) throw std::invalid_argument("contact: the partition has " + std::to_string(n_particles) + " particles, the topology " + std::to_string(n_particles_));
     for (std::ptrdiff_t p = 0; p < n_particles; ++p)
       if (particle_owner[p] < 0 || particle_owner[p] >= c.size()) throw std::invalid_argument("contact: particle " + std::to_string(p) + " has no rank of the communicator");
   }
@@ -718,6 +718,7 @@ class Driver : public core::ForceTerm {
   parallel::GlobalIds node_ids_, elem_ids_;            // the whole model's numbers (set_global_numbers)
   std::vector<std::uint8_t> held_;                     // [rank][particle] rank's model holds it (set_held; empty: all)
   double hmin_whole_ = 0.0;                            // set_min_face_height (0: this model's own)
+  std::ptrdiff_t n_particles_ = 0;                     // the topology's particles (setup)
   std::ptrdiff_t n_held_particles_ = 0;
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
   double own_box_[6] = {0, 0, 0, 0, 0, 0};                // box of this rank's active elements at the last search
@@ -871,11 +872,7 @@ class Driver : public core::ForceTerm {
     return near;
   }
   std::int32_t particle_of(std::int32_t e) const { return topo.particle[static_cast<std::size_t>(topo.cell_of(e))]; }
-  std::ptrdiff_t n_topo_particles() const {
-    std::int32_t pmax = -1;
-    for (std::int32_t p : topo.particle) pmax = std::max(pmax, p);
-    return pmax + 1;
-  }
+  std::ptrdiff_t n_topo_particles() const { return n_particles_; }
   // Does rank r's model hold this model's particle p (set_held; every particle if never set)?
   bool held_by(int r, std::int32_t p) const {
     return held_.empty() || held_[static_cast<std::size_t>(r) * static_cast<std::size_t>(n_held_particles_) + static_cast<std::size_t>(p)];
