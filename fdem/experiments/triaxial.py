@@ -218,10 +218,17 @@ class TriaxialTest:
         sp = cfg["specimen"]
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
         t0 = wallclock.perf_counter()
-        particles = self.sample.mesh(sp["h"], sp["order"], sp["h_relative"], cap_ratio=sp["cap_ratio"])
+        share, ids = self._share(comm)  # ranks that each hold some of the particles (run.halo > 0), else None
+        self.share = share
+        particles = self.sample.mesh(sp["h"], sp["order"], sp["h_relative"], cap_ratio=sp["cap_ratio"], ids=ids)
         X0 = np.asarray(particles.mesh.geometry.x, dtype=float)
-        r_max = float(np.max(np.hypot(X0[:, 0], X0[:, 1])))
-        z_lo, z_hi = min(0.0, float(X0[:, 2].min())), max(self.sample.height, float(X0[:, 2].max()))
+        r_max, z_min, z_max = float(np.max(np.hypot(X0[:, 0], X0[:, 1]))), float(X0[:, 2].min()), float(X0[:, 2].max())
+        if share is not None:  # every particle is meshed by its owner: the whole model's extremes, exactly
+            from mpi4py import MPI
+
+            r_max, z_max = comm.allreduce(r_max, op=MPI.MAX), comm.allreduce(z_max, op=MPI.MAX)
+            z_min = comm.allreduce(z_min, op=MPI.MIN)
+        z_lo, z_hi = min(0.0, z_min), max(self.sample.height, z_max)
         skin = membrane_mod.contact_skin(m)
         self.radius = max(self.sample.radius, r_max) + t["membrane_gap"] + skin  # mid-surface: the inner face clears the grains
         self.skin = skin
@@ -230,7 +237,8 @@ class TriaxialTest:
         coh = cfg["cohesive"]
         self.breakable = coh["enabled"] and coh["breakable"] != "none"
         model, cohesive = bulk_mod.build_breakable_model(particles, sp["order"], cfg["material"], coh, seed=cfg["run"]["seed"],
-                                                         bulk_viscosity=cfg["damping"]["bulk_viscosity"], extra_nodes=(mesh.X, own))
+                                                         bulk_viscosity=cfg["damping"]["bulk_viscosity"], extra_nodes=(mesh.X, own),
+                                                         gather=share)
         model, self.added_mass = bulk_mod.with_mass_scaling_above(model, sp["mass_scaling_quantile"])
         n_part = int(model.layout.n_nodes - mesh.n_nodes)
         X = model.layout.X
@@ -252,6 +260,8 @@ class TriaxialTest:
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
                           name="triaxial", comm=comm, migrate_every=cfg["run"]["migrate_every"])
         self.model, self.particles, self.cohesive = model, particles, cohesive
+        held = (int(particles.n_particles), int(model.n_cells))
+        self.held = [held] if comm is None else comm.allgather(held)  # what each rank's model holds (particles, cells)
         self.contact, self.platens, self.membrane, self.mcontact, self.pressure = contact, contact.platens, membrane, mcontact, pressure
         self.solver = self.engine.solver
         self.n_part = n_part
@@ -278,6 +288,23 @@ class TriaxialTest:
                       "velocity": None, "ramp": None, "phases": None, "n_broken_surface": 0, "consolidated": None, "snapshots": [],
                       "ring_z": None}
         self.out_dir: Path | None = None
+
+    def _share(self, comm):
+        """(ParticleShare, ids) when every rank holds only its own particles and those within
+        run.halo of them (fdem.parallel.local_model, docs/parallel.md); (None, None): every rank
+        the whole model."""
+        halo = self.cfg["run"]["halo"]
+        if comm is None or comm.Get_size() < 2 or halo <= 0:
+            return None, None
+        from fdem.parallel.blocks import ParticleShare
+        from fdem.parallel.local_model import local_particles, particle_boxes, split_sample
+
+        if self.cfg["shear"]["field_strain"] > 0:
+            raise ConfigError("triaxial: the ParaView fields of ranks that each hold some of the particles (run.halo > 0) "
+                              "are not written yet: set shear.field_strain = 0 (docs/parallel.md)")
+        sp = self.cfg["specimen"]
+        owner = split_sample(self.sample, comm.Get_size(), sp["h"], sp["h_relative"])
+        return ParticleShare(owner, comm), local_particles(particle_boxes(self.sample), owner, self.rank, halo)
 
     # --- the shearing rate ----------------------------------------------------------------------
     def shear_phases(self) -> list[tuple[float, float, float]]:
@@ -531,7 +558,8 @@ class TriaxialTest:
         return dataclasses.replace(ck, config_text=text, state=state)
 
     def sample_label(self) -> str:
-        return (f"{len(self.sample)} particles, {self.model.n_cells} P{self.model.layout.degree} tets, "
+        n_cells = self.model.numbering.whole.total("cells") if self.share is not None else self.model.n_cells  # the whole model's
+        return (f"{len(self.sample)} particles, {n_cells} P{self.model.layout.degree} tets, "
                 f"{'breakable' if self.breakable else 'unbreakable'}, p = {self.cfg['triaxial']['pressure'] / 1e6:g} MPa")
 
 
@@ -563,7 +591,9 @@ class _Columns(Term):
     def summary(self, run, rows):
         return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
                 "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement,
-                "started_from": self.test.state.get("started_from")}  # consolidated_start
+                "started_from": self.test.state.get("started_from"),  # consolidated_start
+                "halo_m": self.test.cfg["run"]["halo"] if self.test.share is not None else 0.0,
+                "particles_held_per_rank": [h[0] for h in self.test.held], "cells_held_per_rank": [h[1] for h in self.test.held]}
 
 
 def add_parser(sub, common) -> None:

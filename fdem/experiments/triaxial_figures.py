@@ -20,7 +20,7 @@ import numpy as np
 
 from fdem.analysis import triaxial as tx
 from fdem.errors import ConfigError
-from fdem.fem import dolfinx_backend
+from fdem.parallel import whole_model
 from fdem.run import output
 
 
@@ -50,8 +50,9 @@ def finalize(test, run, folder, summary: dict) -> None:
                     "h0_m": st["h0"], "V0_m3": st["V0"], "strain_rate_per_s": test.eps_dot,
                     "platen_speed_m_per_s": st["velocity"], "d50_m": test.d50, "setup_wall_s": test.setup_wall_s,
                     "history_every_steps": test.history_every})
-    volumes = grain_volumes(test)
-    summary.update(fragment_volumes(test, run, volumes))
+    view = whole_model.of_run(run, test.particles)  # collective on MPI ranks; the whole model on every rank
+    volumes = grain_volumes(view)
+    summary.update(fragment_volumes(view, run, volumes))
     stats = run.solver_stats if hasattr(run, "solver_stats") else {}
     summary["advance_wall_s"] = getattr(run, "advance_wall", math.nan)
     summary["python_wall_s"] = summary["wall_s"] - summary["advance_wall_s"]
@@ -70,8 +71,8 @@ def finalize(test, run, folder, summary: dict) -> None:
         summary["inertial_number_max"] = max(r["inertial_number"] for r in sh)
         summary["Ek_over_W_max_shear"] = max(r["Ek_J"] / max(abs(r["W_J"] - sh[0]["W_J"]), 1e-300) for r in sh[len(sh) // 20:])
         plot_stress_strain(folder.partial("stress_strain.png"), sh, test.sample_label())
-        if test.cohesive is not None and test.cohesive.n_cie:
-            plot_breakage(folder.partial("breakage.png"), sh, test.cohesive.n_cie, test.sample_label())
+        if view.n_cie:
+            plot_breakage(folder.partial("breakage.png"), sh, view.n_cie, test.sample_label())
         plot_energies(folder.partial("energy_increments.png"), sh, test.sample_label())
     for k in ("q_peak_Pa", "eps_a_peak", "peak_at_end", "E_i_Pa", "E_50_Pa", "phi_p_deg", "psi_max_deg", "D_max",
               "eps_v_end", "eps_v_max", "M"):
@@ -80,41 +81,40 @@ def finalize(test, run, folder, summary: dict) -> None:
     if snaps and test.rank == 0:  # rank 0 writes the run folder and holds the snapshots (take_snapshots)
         pics = [dict(s, **np.load(test.out_dir / "snapshots" / s["file"])) for s in snaps]
         if len(pics) >= 2:
-            summary["shear_band"] = breakage_location(test, pics[0], pics[-1], volumes)
-        plot_deformation(folder.partial("deformation.png"), test, pics)
-        plot_cut_plane(folder.partial("cut_plane.png"), test, pics[-1])
-        write_membrane_series(folder, test, pics)
+            summary["shear_band"] = breakage_location(view, pics[0], pics[-1], volumes)
+        plot_deformation(folder.partial("deformation.png"), test, view, pics)
+        plot_cut_plane(folder.partial("cut_plane.png"), test, view, pics[-1])
+        write_membrane_series(folder, test, view, pics)
 
 
 # --- Fig. 10 ---------------------------------------------------------------------------------------
 
-def grain_volumes(test) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def grain_volumes(view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(volume of every cell, particle of every cell, volume of every grain) [m^3], reference
-    configuration (fdem.fem.dolfinx_backend.cell_volumes)."""
-    vol = dolfinx_backend.cell_volumes(test.particles.mesh)
-    poc = np.asarray(test.particles.particle_of_cell)
-    return vol, poc, np.bincount(poc, weights=vol, minlength=test.particles.n_particles)
+    configuration; view: fdem.parallel.whole_model.WholeModel."""
+    vol, poc = view.cell_volumes, view.particle_of_cell
+    return vol, poc, np.bincount(poc, weights=vol, minlength=view.n_particles)
 
 
-def fragment_volumes(test, run, volumes) -> dict:
+def fragment_volumes(view, run, volumes) -> dict:
     """The volumes of the grains before the test (one per particle) and of the fragments at its
     end (cells joined by intact CIEs), largest first [m^3]: the size distributions before and
-    after (fdem.analysis.breakage). volumes: grain_volumes(test)."""
+    after (fdem.analysis.breakage). volumes: grain_volumes(view)."""
     vol, _, grains = volumes
-    broken = run.broken_cie() if test.cohesive is not None and test.cohesive.n_cie else None  # the whole model's
-    pieces = np.bincount(run.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
+    broken = run.broken_cie() if view.n_cie else None  # the whole model's (collective)
+    pieces = np.bincount(view.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
     return {"particle_volumes_m3": sorted(grains.tolist(), reverse=True),
             "fragment_volumes_m3": sorted(pieces.tolist(), reverse=True)}
 
 
-def breakage_location(test, first: dict, last: dict, volumes) -> dict:
+def breakage_location(view, first: dict, last: dict, volumes) -> dict:
     """The band of the grains of largest non-affine displacement between two snapshots (a quarter
     of the volume) and the share of the broken CIEs in it (fdem.analysis.shear_band).
-    volumes: grain_volumes(test)."""
+    volumes: grain_volumes(view)."""
     from fdem.analysis import shear_band
 
     vol, poc, grains = volumes
-    cn = test.model.layout.cell_nodes[:, :4]
+    cn = view.cell_nodes[:, :4]
     n = len(grains)
 
     def centroids(x):
@@ -124,7 +124,7 @@ def breakage_location(test, first: dict, last: dict, volumes) -> dict:
     band = shear_band.band_grains(shear_band.non_affine_displacement(centroids(first["x"]), centroids(last["x"]), grains),
                                   grains)
     broken = np.asarray(last["broken"], dtype=bool)
-    per_grain = np.bincount(poc[test.cohesive.cells[broken, 0]], minlength=n) if broken.any() else np.zeros(n)
+    per_grain = np.bincount(poc[view.cie_cells[broken, 0]], minlength=n) if broken.any() else np.zeros(n)
     return {**shear_band.breakage_in_band(per_grain, band, grains), "from_eps_a": first["eps_a"], "to_eps_a": last["eps_a"]}
 
 
@@ -217,28 +217,25 @@ def plot_energies(path, rows: list[dict], label: str) -> None:
 
 # --- Figs. 7-9 -------------------------------------------------------------------------------------
 
-def _exterior(test):
+def _exterior(view):
     """(triangles (n, 3), cell of each) of the particles' exterior faces (linear triangles)."""
     from fdem.experiments.crushing_figures import surface_triangles
-    from fdem.fem import dolfinx_backend
-    from fdem.physics.contact import exterior_faces
 
-    cells, faces = exterior_faces(dolfinx_backend.cell_vertices(test.particles.mesh), np.asarray(test.particles.particle_of_cell))
-    mask = np.zeros((test.model.n_cells, 4), dtype=bool)
-    mask[cells, faces] = True
-    return surface_triangles(test.model.layout.cell_nodes, mask, test.model.layout.X)
+    mask = np.zeros((view.n_cells, 4), dtype=bool)
+    mask[view.exterior_cells, view.exterior_faces] = True
+    return surface_triangles(view.cell_nodes, mask, view.X)
 
 
-def plot_deformation(path, test, pics: list[dict]) -> None:
+def plot_deformation(path, test, view, pics: list[dict]) -> None:
     """The sample's surface at each snapshot, coloured by the displacement magnitude [mm]
     (paper Fig. 7), seen from -y; back faces culled."""
     plt = _plt()
     import matplotlib
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    tri, _ = _exterior(test)
-    X = test.model.layout.X
-    umax = max(float(np.linalg.norm(p["x"][:test.n_part] - X[:test.n_part], axis=1).max()) for p in pics)
+    tri, _ = _exterior(view)
+    X = view.X
+    umax = max(float(np.linalg.norm(p["x"][:view.n_part] - X[:view.n_part], axis=1).max()) for p in pics)
     norm = matplotlib.colors.Normalize(0.0, 1e3 * max(umax, 1e-12))
     cmap = matplotlib.colormaps["jet"]
     fig = plt.figure(figsize=(2.6 * len(pics) + 1, 4.6))
@@ -268,25 +265,24 @@ def plot_deformation(path, test, pics: list[dict]) -> None:
     plt.close(fig)
 
 
-def cie_centroids(test, x: np.ndarray) -> np.ndarray:
+def cie_centroids(view, x: np.ndarray) -> np.ndarray:
     """(n_cie, 3) the centroids of the CIEs' faces (their first side) at positions x."""
-    coh = test.cohesive
-    cn = test.model.layout.cell_nodes
+    cn = view.cell_nodes
     keep = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
-    cells = np.asarray(coh.cells)[:, 0]
-    faces = np.asarray(coh.local_facets)[:, 0]
+    cells = np.asarray(view.cie_cells)[:, 0]
+    faces = np.asarray(view.cie_facets)[:, 0]
     v = cn[cells[:, None], keep[faces]]
     return x[v].mean(axis=1)
 
 
-def plot_cut_plane(path, test, pic: dict) -> None:
+def plot_cut_plane(path, test, view, pic: dict) -> None:
     """The section y = 0 at the last snapshot: tets within half an element of the plane as
     points coloured by |u| with the broken CIEs there (paper Fig. 8), and the areal density of
     the broken CIEs in that slab (paper Fig. 9)."""
     plt = _plt()
     x = np.asarray(pic["x"], dtype=float)
-    X = test.model.layout.X
-    cn = test.model.layout.cell_nodes
+    X = view.X
+    cn = view.cell_nodes
     c = x[cn[:, :4]].mean(axis=1)
     u = np.linalg.norm(x[cn[:, :4]] - X[cn[:, :4]], axis=2).mean(axis=1)
     h = float(np.mean(np.linalg.norm(X[cn[:, 0]] - X[cn[:, 1]], axis=1)))
@@ -296,8 +292,8 @@ def plot_cut_plane(path, test, pic: dict) -> None:
     fig.colorbar(sc, ax=a1, label="|u| [mm]", shrink=0.8)
     broken = np.asarray(pic["broken"], dtype=bool)
     title2 = "no CIEs (unbreakable)"
-    if test.cohesive is not None and test.cohesive.n_cie and broken.any():
-        b = cie_centroids(test, x)[broken]
+    if view.n_cie and broken.any():
+        b = cie_centroids(view, x)[broken]
         near = np.abs(b[:, 1]) < 0.5 * h
         a1.plot(1e3 * b[near, 0], 1e3 * b[near, 2], "k.", ms=2, label=f"broken CIEs within {0.5e3 * h:.1f} mm of y = 0")
         a1.legend(fontsize=7, loc="lower right")
@@ -320,7 +316,7 @@ def plot_cut_plane(path, test, pic: dict) -> None:
     plt.close(fig)
 
 
-def write_membrane_series(folder, test, pics: list[dict]) -> None:
+def write_membrane_series(folder, test, view, pics: list[dict]) -> None:
     """membrane/membrane_XX.vtu (triangles, displacement) at the snapshots and membrane.pvd."""
     d = folder.path / "membrane"
     d.mkdir(exist_ok=True)
@@ -328,7 +324,7 @@ def write_membrane_series(folder, test, pics: list[dict]) -> None:
     X = test.membrane.mesh.X
     frames = []
     for k, p in enumerate(pics):
-        x = np.asarray(p["x"], dtype=float)[test.n_part:]
+        x = np.asarray(p["x"], dtype=float)[view.n_part:]
         name = f"membrane_{k:02d}.vtu"
         output.write_triangles_vtu(d / name, X, tri, {"displacement": x - X})
         frames.append((p["eps_a"], name))

@@ -229,6 +229,22 @@ class LocalNumbering:
     def is_whole(self) -> bool:
         return len(self.ids) == self.whole.n_particles
 
+    @property
+    def own(self) -> np.ndarray:
+        """(len(ids),) bool: which of this model's particles this rank owns (all in one process)."""
+        if self.share is None:
+            return np.ones(len(self.ids), dtype=bool)
+        return self.share.owner[self.ids] == self.share.rank
+
+    def gather_own(self, values: np.ndarray, particle: np.ndarray) -> np.ndarray:
+        """The rows of `values` (one per entity of this model; `particle`: each entity's local
+        particle) that belong to this rank's own particles, from every rank, concatenated in rank
+        order (collective): every entity of the whole model once, each from its owner."""
+        mine = np.asarray(values)[self.own[np.asarray(particle)]]
+        if self.share is None or self.share.comm is None:
+            return mine
+        return np.concatenate(self.share.comm.allgather(mine))
+
     def extent(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) of the whole model's nodes [m]: its particles' (the blocks' boxes) and the
         nodes of no cell after them in this model's X (a membrane: every rank holds them)."""

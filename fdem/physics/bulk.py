@@ -362,4 +362,17 @@ def with_mass_scaling_above(model: BulkModel, quantile: float) -> tuple[BulkMode
     ``mass_scaling_quantile``); quantile >= 1 leaves the model as it is (added mass 0)."""
     if quantile >= 1:
         return model, 0.0
-    return with_mass_scaling(model, float(np.quantile(model.omega2_elements, quantile)))
+    num = model.numbering
+    if num is None or num.share is None:
+        return with_mass_scaling(model, float(np.quantile(model.omega2_elements, quantile)))
+    # a model of some particles: the quantile of the whole model's bounds, each cell's from the
+    # rank that owns its particle (a quantile does not depend on their order)
+    pc = np.asarray(model.particles.particle_of_cell)
+    cap = float(np.quantile(num.gather_own(model.omega2_elements, pc), quantile))
+    scaled, _ = with_mass_scaling(model, cap)
+    added = num.gather_own((scaled.element_mass - model.element_mass).sum(axis=1), pc)
+    total = num.gather_own(model.element_mass.sum(axis=1), pc)
+    free = np.ones(model.layout.n_nodes, dtype=bool)
+    free[np.asarray(model.layout.cell_nodes).ravel()] = False  # nodes of no cell (a membrane: every rank's)
+    total = np.append(total, model.mass[free])
+    return scaled, math.fsum(added) / math.fsum(total)

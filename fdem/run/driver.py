@@ -70,6 +70,11 @@ RUN = Section({
                            "their current centroids and those whose rank changes migrate with their state; the contact "
                            "searches then, in one process too, so that 1 and N ranks give the same results "
                            "(docs/parallel.md, \"Migration\"); 0 = never", at_least(0)),
+    "halo": Param(0.0, "m", "on MPI ranks: 0 = every rank holds the whole model; > 0 = each rank meshes and holds only "
+                  "its own particles and those whose boxes come within this distance of theirs (the contact buffer plus "
+                  "what neighbours move relative to each other in the run: the split is kept, and a search that finds a "
+                  "particle missing stops the run); fdem triaxial only (docs/parallel.md, \"Distributing the memory\")",
+                  nonnegative),
 }, doc="Run control.")
 
 LOADING = Section({

@@ -331,6 +331,80 @@ def test_a_triaxial_test_on_two_ranks_killed_in_the_shearing_and_resumed_writes_
     assert s1["migrations"] >= 1 and s2["migrations"] == s1["migrations"]
 
 
+LOCAL = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=0", "shear.field_strain=0",
+         "run.halo=3e-3"]
+
+
+@pytest.fixture(scope="module")
+def local_triaxial_runs(tmp_path_factory):
+    """The short triaxial test with weak grains in one process and on 2 ranks that each mesh
+    and hold only their own particles and those within 3 mm of them (run.halo; one process
+    holds them all whatever run.halo): the run folders tx1, tx2."""
+    tmp = tmp_path_factory.mktemp("local_triaxial")
+    for n in (1, 2):
+        p = mpirun(n, TRIAXIAL, tmp / f"tx{n}", *LOCAL, cwd=tmp)
+        assert p.returncode == 0, p.stdout + p.stderr
+    return tmp
+
+
+def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows_one_process_bitwise(local_triaxial_runs):
+    """The membrane, its pressure and the platens on every rank; each rank's model its own
+    particles and a halo (fewer than the 19), numbered as the whole model by global numbers.
+    Consolidation and shearing to 0.2 % with over a hundred CIEs broken: the node positions and
+    broken CIEs at the snapshots are bitwise those of one process, so are the stresses, strains
+    and counts of every history row; the sums over the ranks (energies) within 1e-10; the
+    figures and fragment volumes come from the whole model gathered (fdem.parallel.whole_model)."""
+    tmp = local_triaxial_runs
+    k1, h1 = history(tmp / "tx1")
+    k2, h2 = history(tmp / "tx2")
+    assert k1 == k2 and h1.shape == h2.shape
+    col = {k: i for i, k in enumerate(k1)}
+    assert h1[-1, col["stage"]] == 1 and h1[-1, col["eps_a"]] >= 0.002 and h1[-1, col["broken_cie"]] > 100
+    assert h1[-1, col["membrane_contact_touching"]] > 0
+    sums = {k for k in k1 if k.endswith("_J") or k in ("energy_residual", "Ek_over_W", "broken_area_m2")}
+    for k in k1:
+        if k not in sums:
+            np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
+    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
+    scale[col["energy_residual"]] = 1.0
+    worst = (np.abs(h2 - h1) / scale).max(axis=0)
+    assert worst.max() < 1e-10, {k: w for k, w in zip(k1, worst) if w >= 1e-10}
+    snaps = sorted((tmp / "tx1" / "snapshots").glob("*.npz"))
+    assert len(snaps) == 2
+    for f in snaps:
+        a, b = np.load(f), np.load(tmp / "tx2" / "snapshots" / f.name)
+        np.testing.assert_array_equal(b["x"], a["x"])
+        np.testing.assert_array_equal(b["broken"], a["broken"])
+    s1 = json.loads((tmp / "tx1" / "summary.json").read_text())
+    s2 = json.loads((tmp / "tx2" / "summary.json").read_text())
+    assert s1["particles_held_per_rank"] == [19] and s1["halo_m"] == 0.0
+    held = s2["particles_held_per_rank"]
+    assert len(held) == 2 and max(held) < 19 and sum(held) > 19, held  # a halo, not the whole model
+    assert sum(s2["cells_held_per_rank"]) > s1["cells_held_per_rank"][0] > max(s2["cells_held_per_rank"])
+    assert s2["q_peak_Pa"] == s1["q_peak_Pa"] and s2["shear_band"] == s1["shear_band"]
+    assert s2["fragment_volumes_m3"] == s1["fragment_volumes_m3"] and len(s1["fragment_volumes_m3"]) > 19
+    assert s2["added_mass_fraction"] == pytest.approx(s1["added_mass_fraction"], rel=1e-12) and s1["added_mass_fraction"] > 0
+    for name in ("stress_strain.png", "breakage.png", "deformation.png", "cut_plane.png", "membrane.pvd"):
+        assert (tmp / "tx2" / name).is_file(), name
+
+
+def test_a_triaxial_test_on_ranks_holding_some_particles_killed_and_resumed_writes_the_same_history(local_triaxial_runs, tmp_path):
+    """Each rank restores its own model's archive (the same split: the sample's, made before
+    meshing): the resumed run's history equals the uninterrupted one's byte for byte."""
+    whole = local_triaxial_runs / "tx2"
+    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--kill-at", "0.001", *LOCAL, cwd=tmp_path)
+    assert p.returncode != 0 and not (tmp_path / "killed" / "history.csv").exists()
+    p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--resume", *LOCAL, cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert (tmp_path / "killed" / "history.csv").read_text() == (whole / "history.csv").read_text()
+
+
+def test_ranks_holding_some_particles_refuse_the_paraview_fields_with_one_message(tmp_path):
+    p = mpirun(2, TRIAXIAL, tmp_path / "f", *LOCAL[:-2], "run.halo=3e-3", "shear.field_strain=0.001", cwd=tmp_path)
+    assert p.returncode != 0
+    assert "shear.field_strain = 0" in p.stdout + p.stderr and not (tmp_path / "f" / "history.csv").exists()
+
+
 def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_path):
     """`fdem sample`'s short packing (tests/experiments/test_sample.py): the cylinder wall and the
     platens against the particles of two ranks, which are split anew every 400 steps (the wall
