@@ -299,9 +299,6 @@ class TriaxialTest:
         from fdem.parallel.blocks import ParticleShare
         from fdem.parallel.local_model import local_particles, particle_boxes, split_sample
 
-        if self.cfg["shear"]["field_strain"] > 0:
-            raise ConfigError("triaxial: the ParaView fields of ranks that each hold some of the particles (run.halo > 0) "
-                              "are not written yet: set shear.field_strain = 0 (docs/parallel.md)")
         sp = self.cfg["specimen"]
         owner = split_sample(self.sample, comm.Get_size(), sp["h"], sp["h_relative"])
         return ParticleShare(owner, comm), local_particles(particle_boxes(self.sample), owner, self.rank, halo)

@@ -20,7 +20,6 @@ import numpy as np
 
 from fdem.analysis import triaxial as tx
 from fdem.errors import ConfigError
-from fdem.parallel import whole_model
 from fdem.run import output
 
 
@@ -50,7 +49,7 @@ def finalize(test, run, folder, summary: dict) -> None:
                     "h0_m": st["h0"], "V0_m3": st["V0"], "strain_rate_per_s": test.eps_dot,
                     "platen_speed_m_per_s": st["velocity"], "d50_m": test.d50, "setup_wall_s": test.setup_wall_s,
                     "history_every_steps": test.history_every})
-    view = whole_model.of_run(run, test.particles)  # collective on MPI ranks; the whole model on every rank
+    view = run.whole_model()  # collective on MPI ranks the first time; the whole model on every rank
     volumes = grain_volumes(view)
     summary.update(fragment_volumes(view, run, volumes))
     stats = run.solver_stats if hasattr(run, "solver_stats") else {}

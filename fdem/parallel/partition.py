@@ -135,6 +135,21 @@ class Partition:
         return out
 
 
+    def gather_cells(self, values: np.ndarray) -> np.ndarray:
+        """values (n_cells, ...) of the rank's model, every rank's own cells' rows put together
+        by their global numbers, on every rank (output; not at every step). Ranks holding the
+        whole model each give their own cells' values and zero elsewhere: added over the ranks."""
+        values = np.asarray(values)
+        if self.numbering is None:
+            return self.sum(values)
+        mine = self.cell_owner == self.rank
+        g = self.numbering.global_indices("cells")
+        out = np.zeros((self.numbering.whole.total("cells"),) + values.shape[1:], dtype=values.dtype)
+        for idx, v in self.comm.allgather((g[mine], values[mine])):
+            out[idx] = v
+        return out
+
+
 @contextlib.contextmanager
 def abort_on_error(comm):
     """A failure on one rank of a distributed run ends the whole job (the other ranks would wait

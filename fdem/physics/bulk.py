@@ -90,7 +90,7 @@ class BulkModel(Term):
         return float(self.omega2_elements.max())
 
     def cell_fields(self, run) -> dict:
-        return {"particle": self.particles.particle_of_cell.astype(np.int32)}
+        return {"particle": self.particles.ids[self.particles.particle_of_cell].astype(np.int32)}  # the sample's numbers
 
     def describe(self) -> str:
         return f"{self.n_cells} tets (P{self.layout.degree}), {self.layout.n_nodes} nodes"

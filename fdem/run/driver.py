@@ -184,6 +184,7 @@ class Run:
             self.node_sets.apply(self.solver, 0.0)  # on MPI ranks the rank's own share of the sets (distribute)
         self.solver.initialise()
         self._joined = None
+        self._whole = None  # whole_model()
         self._scratch: dict[str, Path] = {}  # MPI ranks other than 0: out_dir -> scratch folder (output_folder)
         self.rows: list[dict] = []
         self.stop_reason = ""
@@ -335,11 +336,11 @@ class Run:
                                    f"against {scale:.3e} J put in): the time step is above the stability limit")
 
     def cell_fields(self) -> dict:
-        """The terms' per-cell fields; on MPI ranks each term gives its own cells' values (zero
-        elsewhere) and they are added over the ranks."""
+        """The terms' per-cell fields of the whole model; on MPI ranks each term gives its own
+        cells' values (Partition.gather_cells puts them together)."""
         out = {}
         for t in self.terms[1:]:
-            out.update({k: self.sum(v) for k, v in t.cell_fields(self).items()})
+            out.update({k: v if self.partition is None else self.partition.gather_cells(v) for k, v in t.cell_fields(self).items()})
         if self.cohesive is not None:
             out["fragment"] = self.fragment_labels(self.broken_cie()).astype(np.int32)
         return out
@@ -347,6 +348,8 @@ class Run:
     def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
         """Fragment of every cell for the removed-CIE flags ``broken``: cells connected through
         intact CIEs or shared nodes (the cells of an unbreakable, continuous particle are one piece)."""
+        if self.partition is not None and self.partition.numbering is not None:
+            return self.whole_model().fragment_labels(broken)  # the whole model's cells (gathered once)
         if self._joined is None:
             self._joined = fragments.node_sharing_pairs(self.model.layout.cell_nodes)
         coh = self.cohesive
@@ -356,6 +359,15 @@ class Run:
         pairs = np.concatenate([np.asarray(cie_cells, dtype=np.int64).reshape(-1, 2), self._joined])
         cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(self._joined), dtype=bool)])
         return fragments.fragment_labels(self.model.n_cells, pairs, cut)
+
+    def whole_model(self):
+        """The whole model's reference geometry and topology (fdem.parallel.whole_model), gathered
+        once on MPI ranks that each hold some of the particles (collective the first time)."""
+        if self._whole is None:
+            from fdem.parallel import whole_model
+
+            self._whole = whole_model.of_run(self, self.particles)
+        return self._whole
 
     # --- the protocol ----------------------------------------------------------------------------
     def end_stage(self, reason: str = "") -> None:
@@ -377,11 +389,8 @@ class Run:
         return Every(every, record, "history")
 
     def fields_action(self, every: int, series: output.FieldSeries, pvd) -> Every:
-        if self.partition is not None and self.partition.numbering is not None:
-            raise ConfigError("run: ParaView fields of ranks that each hold some of the particles are not done yet "
-                              "(docs/parallel.md); output.field_interval = -1")
-        def write(run):
-            series.write(run.solver.time, run.model.layout.X, run.positions(), run.velocities(), run.cell_fields())
+        def write(run):  # the whole model's mesh and fields (gathered on MPI ranks)
+            series.write(run.solver.time, run.whole_model().X, run.positions(), run.velocities(), run.cell_fields())
             pvd.write_text(series.pvd_text())
         return Every(every, write, "fields")
 
@@ -550,7 +559,9 @@ class Run:
         if field_every:
             pvd = folder.partial("fields.pvd")
             frames = [tuple(f) for f in resume.state.get("frames", [])] if resume is not None else None
-            series = output.FieldSeries(folder.path, "fields", self.model.layout.cell_nodes, self.model.cell_fields(self), frames=frames)
+            view = self.whole_model()
+            series = output.FieldSeries(folder.path, "fields", view.cell_nodes, {"particle": view.particle_of_cell.astype(np.int32)},
+                                        frames=frames)
             if frames:
                 pvd.write_text(series.pvd_text())
             actions.append(self.fields_action(field_every, series, pvd))

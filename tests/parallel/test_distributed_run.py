@@ -331,8 +331,7 @@ def test_a_triaxial_test_on_two_ranks_killed_in_the_shearing_and_resumed_writes_
     assert s1["migrations"] >= 1 and s2["migrations"] == s1["migrations"]
 
 
-LOCAL = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=0", "shear.field_strain=0",
-         "run.halo=3e-3"]
+LOCAL = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=0", "run.halo=3e-3"]
 
 
 @pytest.fixture(scope="module")
@@ -353,7 +352,9 @@ def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows
     Consolidation and shearing to 0.2 % with over a hundred CIEs broken: the node positions and
     broken CIEs at the snapshots are bitwise those of one process, so are the stresses, strains
     and counts of every history row; the sums over the ranks (energies) within 1e-10; the
-    figures and fragment volumes come from the whole model gathered (fdem.parallel.whole_model)."""
+    figures, fragment volumes and ParaView frames come from the whole model gathered
+    (fdem.parallel.whole_model, Partition.gather_cells), the frames byte for byte those of one
+    process."""
     tmp = local_triaxial_runs
     k1, h1 = history(tmp / "tx1")
     k2, h2 = history(tmp / "tx2")
@@ -384,8 +385,12 @@ def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows
     assert s2["q_peak_Pa"] == s1["q_peak_Pa"] and s2["shear_band"] == s1["shear_band"]
     assert s2["fragment_volumes_m3"] == s1["fragment_volumes_m3"] and len(s1["fragment_volumes_m3"]) > 19
     assert s2["added_mass_fraction"] == pytest.approx(s1["added_mass_fraction"], rel=1e-12) and s1["added_mass_fraction"] > 0
-    for name in ("stress_strain.png", "breakage.png", "deformation.png", "cut_plane.png", "membrane.pvd"):
+    for name in ("stress_strain.png", "breakage.png", "deformation.png", "cut_plane.png", "membrane.pvd", "fields.pvd"):
         assert (tmp / "tx2" / name).is_file(), name
+    frames = sorted((tmp / "tx1" / "fields").glob("*.vtu"))  # ParaView: the whole mesh, its damage and fragments
+    assert len(frames) >= 2
+    for f in frames:
+        assert (tmp / "tx2" / "fields" / f.name).read_bytes() == f.read_bytes(), f.name
 
 
 def test_a_triaxial_test_on_ranks_holding_some_particles_killed_and_resumed_writes_the_same_history(local_triaxial_runs, tmp_path):
@@ -397,12 +402,6 @@ def test_a_triaxial_test_on_ranks_holding_some_particles_killed_and_resumed_writ
     p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--resume", *LOCAL, cwd=tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr
     assert (tmp_path / "killed" / "history.csv").read_text() == (whole / "history.csv").read_text()
-
-
-def test_ranks_holding_some_particles_refuse_the_paraview_fields_with_one_message(tmp_path):
-    p = mpirun(2, TRIAXIAL, tmp_path / "f", *LOCAL[:-2], "run.halo=3e-3", "shear.field_strain=0.001", cwd=tmp_path)
-    assert p.returncode != 0
-    assert "shear.field_strain = 0" in p.stdout + p.stderr and not (tmp_path / "f" / "history.csv").exists()
 
 
 def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_path):
