@@ -32,6 +32,7 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     t0 = wallclock.perf_counter()
     test = TriaxialTest(cfg, log=lambda *a: None, comm=comm)
     setup = wallclock.perf_counter() - t0
+    rss_setup = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     run = test.engine
     solver = run.solver
     if checkpoint is not None:
@@ -53,6 +54,7 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     cells = int(np.count_nonzero(part.cell_owner == part.rank)) if part is not None else run.model.n_cells
     ms = test.mcontact.kernel.stats()
     mine = {"rank": comm.Get_rank(), "maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,  # kB on Linux
+            "maxrss_setup_MB": rss_setup, "held_particles": int(run.particles.n_particles), "held_cells": int(run.model.n_cells),
             "wall_s": wall, "per_step_s": wall / steps, "terms_s": terms,
             "bulk_and_update_s": wall - sum(terms.values()), "cells": cells,
             "cies": int(run.cohesive.n_cie) if run.cohesive is not None else 0,
@@ -67,11 +69,12 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     # it makes) and the step after it, which searches
     comm.Barrier()
     t2 = wallclock.perf_counter()
-    if part is not None:
-        run.migrate(((part.owner + 1) % part.size).astype(np.int32))
-    else:
+    some = part is not None and part.numbering is not None  # ranks holding some particles (run.halo): no migration
+    if part is None:
         run.rebalance()
-    mine["migration_s"] = wallclock.perf_counter() - t2
+    elif not some:
+        run.migrate(((part.owner + 1) % part.size).astype(np.int32))
+    mine["migration_s"] = None if some else wallclock.perf_counter() - t2
     t3 = wallclock.perf_counter()
     solver.advance(1)
     mine["step_after_migration_s"] = wallclock.perf_counter() - t3
@@ -81,7 +84,7 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     slowest = max(r["wall_s"] for r in ranks)
     return {"ranks": comm.Get_size(), "checkpoint": None if checkpoint is None else str(checkpoint), "time_s": solver.time,
             "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
-            "n_cells": run.model.n_cells, "n_particles": int(run.particles.n_particles),
+            "n_cells": sum(r["cells"] for r in ranks), "n_particles": len(test.sample), "halo_m": test.cfg["run"]["halo"],
             "steps_per_s": steps / slowest, "per_rank": ranks}
 
 
