@@ -258,7 +258,9 @@ class TriaxialTest:
         self.columns = _Columns(self)
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
-                          name="triaxial", comm=comm, migrate_every=cfg["run"]["migrate_every"])
+                          name="triaxial", comm=comm,
+                          # a kept split: no migration searches with run.halo, on any rank count (one process too)
+                          migrate_every=0 if cfg["run"]["halo"] > 0 else cfg["run"]["migrate_every"])
         self.model, self.particles, self.cohesive = model, particles, cohesive
         held = (int(particles.n_particles), int(model.n_cells))
         self.held = [held] if comm is None else comm.allgather(held)  # what each rank's model holds (particles, cells)

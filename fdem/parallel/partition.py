@@ -123,29 +123,39 @@ class Partition:
         n_whole = self.numbering.whole.total("nodes")
         return np.concatenate([g, n_whole + np.arange(n_nodes - len(g))]), n_whole + n_nodes - len(g)
 
-    def gather_rows(self, nodes_mask: np.ndarray, values: np.ndarray) -> np.ndarray:
+    def gather_rows(self, nodes_mask: np.ndarray, values: np.ndarray, root: int | None = None) -> np.ndarray | None:
         """values (n_rows, ...) with every rank's own rows (nodes_mask on each rank) put together,
-        on every rank: the state of the whole model (for output; not at every step)."""
+        on every rank (root: on that rank only, None on the others): the state of the whole
+        model (for output; not at every step). Collective."""
         values = np.asarray(values)
         glob, n = self.node_numbers(len(values))
+        sent = (glob[np.flatnonzero(nodes_mask)], values[nodes_mask])
+        parts = self.comm.allgather(sent) if root is None else self.comm.gather(sent, root=root)
+        if parts is None:
+            return None
         out = np.zeros((n,) + values.shape[1:], dtype=values.dtype)
         out[glob] = values  # the rows of no rank's (nodes of no cell: alike on every rank)
-        for idx, v in self.comm.allgather((glob[np.flatnonzero(nodes_mask)], values[nodes_mask])):
+        for idx, v in parts:
             out[idx] = v
         return out
 
 
-    def gather_cells(self, values: np.ndarray) -> np.ndarray:
+    def gather_cells(self, values: np.ndarray, root: int | None = None) -> np.ndarray | None:
         """values (n_cells, ...) of the rank's model, every rank's own cells' rows put together
-        by their global numbers, on every rank (output; not at every step). Ranks holding the
-        whole model each give their own cells' values and zero elsewhere: added over the ranks."""
+        by their global numbers, on every rank (root: on that rank only, None on the others;
+        output, not at every step). Ranks holding the whole model each give their own cells'
+        values and zero elsewhere: added over the ranks (on every rank). Collective."""
         values = np.asarray(values)
         if self.numbering is None:
             return self.sum(values)
         mine = self.cell_owner == self.rank
         g = self.numbering.global_indices("cells")
+        sent = (g[mine], values[mine])
+        parts = self.comm.allgather(sent) if root is None else self.comm.gather(sent, root=root)
+        if parts is None:
+            return None
         out = np.zeros((self.numbering.whole.total("cells"),) + values.shape[1:], dtype=values.dtype)
-        for idx, v in self.comm.allgather((g[mine], values[mine])):
+        for idx, v in parts:
             out[idx] = v
         return out
 

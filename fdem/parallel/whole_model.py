@@ -6,7 +6,8 @@ global numbers (collective), so that every rank has the same arrays as one proce
     view = whole_model.of_run(run, particles)     # after the run's set-up
     view.X, view.cell_nodes, view.fragment_labels(run.broken_cie())
 
-Whole arrays on every rank: O(model) memory once, at the end, as run.positions() is.
+Whole arrays: O(model) memory on every rank (Run.whole_model: at the end of a run, for its
+figures), or on one rank (root: the ParaView frames, which rank 0 writes).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class WholeModel:
     exterior_cells: np.ndarray  # the particles' exterior faces: cell and local face (opposite vertex f)
     exterior_faces: np.ndarray
     n_part: int  # the particles' nodes (the first rows of X)
+    _joined: np.ndarray | None = None  # fragment_labels: the pairs of cells that share a node
 
     @property
     def n_cells(self) -> int:
@@ -44,7 +46,9 @@ class WholeModel:
     def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
         """Fragment of every cell for the removed-CIE flags: cells joined by intact CIEs or shared
         nodes (an unbreakable, continuous particle is one piece), as Run.fragment_labels."""
-        joined = fragments.node_sharing_pairs(self.cell_nodes)
+        if self._joined is None:
+            self._joined = fragments.node_sharing_pairs(self.cell_nodes)
+        joined = self._joined
         pairs = np.concatenate([np.asarray(self.cie_cells, dtype=np.int64).reshape(-1, 2), joined])
         cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(joined), dtype=bool)])
         return fragments.fragment_labels(self.n_cells, pairs, cut)
@@ -57,8 +61,9 @@ def _cohesive_whole(run):
     return coh.whole if getattr(coh, "whole", None) is not None else coh
 
 
-def of_run(run, particles) -> WholeModel:
-    """The whole model of a run built on `particles` (collective on MPI ranks)."""
+def of_run(run, particles, root: int | None = None) -> WholeModel | None:
+    """The whole model of a run built on `particles` (collective on MPI ranks), on every rank;
+    root: on that rank only (None on the others) when the ranks each hold some particles."""
     model = run.model
     cn = np.asarray(model.layout.cell_nodes)
     pc = np.asarray(particles.particle_of_cell)
@@ -83,13 +88,17 @@ def of_run(run, particles) -> WholeModel:
     sent = (g_cell[mine], g_node[cn[mine]], num.ids[pc[mine]], vol[mine],
             g_cie[own_cie], g_cell[cie_cells[own_cie]], cie_facets[own_cie] if len(cie_facets) else cie_facets,
             g_cell[ext_c[own_ext]], ext_f[own_ext])
+    parts = comm.allgather(sent) if root is None else comm.gather(sent, root=root)
+    X = part.gather_rows(part.owned_nodes, np.asarray(model.layout.X), root=root)
+    if parts is None:
+        return None
     W_cn = np.zeros((n_cells, cn.shape[1]), dtype=cn.dtype)
     W_pc = np.zeros(n_cells, dtype=np.int64)
     W_vol = np.zeros(n_cells)
     W_cie = np.zeros((n_cie, 2), dtype=np.int64)
     W_fac = np.zeros((n_cie, 2), dtype=np.int32)
     ec, ef = [], []
-    for c, nodes, p, v, k, kc, kf, xc, xf in comm.allgather(sent):
+    for c, nodes, p, v, k, kc, kf, xc, xf in parts:
         W_cn[c], W_pc[c], W_vol[c] = nodes, p, v
         W_cie[k] = kc
         if len(kf):
@@ -98,7 +107,6 @@ def of_run(run, particles) -> WholeModel:
         ef.append(xf)
     ec, ef = np.concatenate(ec), np.concatenate(ef)
     order = np.lexsort((ef, ec))  # one process's order: by cell, then face
-    X = part.gather_rows(part.owned_nodes, np.asarray(model.layout.X))
     n_part_whole = num.whole.total("nodes")
     return WholeModel(X, W_cn, W_pc, num.whole.n_particles, W_vol, W_cie, W_fac, ec[order].astype(np.int32),
                       ef[order].astype(np.int32), n_part_whole)

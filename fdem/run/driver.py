@@ -82,6 +82,13 @@ LOADING = Section({
 }, doc="Body forces.")
 
 
+def refuse_halo(cfg: dict, command: str) -> None:
+    """run.halo > 0 is fdem triaxial's (docs/parallel.md): one clear error elsewhere."""
+    if cfg.get("run", {}).get("halo", 0.0) > 0:
+        raise ConfigError(f"{command}: run.halo (ranks that each hold some of the particles) is for fdem triaxial only; "
+                          "set run.halo = 0")
+
+
 def set_threads(n: int) -> int:
     n = n or os.cpu_count() or 1
     _kernels.set_num_threads(n)
@@ -206,6 +213,7 @@ class Run:
         share: an fdem.parallel.blocks.ParticleShare on comm when `particles` holds some of a
         sample's particles (this rank's own and their halo: fdem.parallel.local_model)."""
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
+        refuse_halo(cfg, name)
         particles = particles if particles is not None else meshing.build_particles(cfg["mesh"])
         damping = cfg["damping"]
         coh = cfg.get("cohesive", {"enabled": False})
@@ -268,8 +276,17 @@ class Run:
         return {"terms": terms, "bulk_and_update": self.advance_wall - inside,
                 "python": wall - self.advance_wall - (sum(terms.values()) - inside)}
 
+    def whole_counts(self) -> tuple[int, int, int]:
+        """(cells, nodes, particles) of the whole model, also on ranks that each hold some of it."""
+        num = self.partition.numbering if self.partition is not None else None
+        if num is None:
+            return int(self.model.n_cells), int(self.model.layout.n_nodes), int(self.particles.n_particles)
+        _, n_nodes = self.partition.node_numbers(self.model.layout.n_nodes)
+        return num.whole.total("cells"), int(n_nodes), num.whole.n_particles
+
     def describe(self) -> str:
-        """One line on the model: the terms that the run has, the time step."""
+        """One line on the model: the terms that the run has (on ranks that each hold some of
+        the particles: this rank's model), the time step."""
         parts = [d for d in (t.describe() for t in self.terms) if d]
         parts.append(f"dt = {self.dt:.3e} s (stable {self.dt_stable:.3e} s), {self.threads} threads")
         return ", ".join(parts)
@@ -347,7 +364,8 @@ class Run:
 
     def fragment_labels(self, broken: np.ndarray) -> np.ndarray:
         """Fragment of every cell for the removed-CIE flags ``broken``: cells connected through
-        intact CIEs or shared nodes (the cells of an unbreakable, continuous particle are one piece)."""
+        intact CIEs or shared nodes (the cells of an unbreakable, continuous particle are one piece).
+        On ranks that each hold some of the particles: collective (the whole model, gathered once)."""
         if self.partition is not None and self.partition.numbering is not None:
             return self.whole_model().fragment_labels(broken)  # the whole model's cells (gathered once)
         if self._joined is None:
@@ -361,13 +379,34 @@ class Run:
         return fragments.fragment_labels(self.model.n_cells, pairs, cut)
 
     def whole_model(self):
-        """The whole model's reference geometry and topology (fdem.parallel.whole_model), gathered
-        once on MPI ranks that each hold some of the particles (collective the first time)."""
+        """The whole model's reference geometry and topology (fdem.parallel.whole_model), on every
+        rank; on MPI ranks that each hold some of the particles it is gathered (collective the
+        first time) and kept: call it at the end of a run, for its output."""
         if self._whole is None:
             from fdem.parallel import whole_model
 
             self._whole = whole_model.of_run(self, self.particles)
         return self._whole
+
+    def _frame(self, view) -> tuple | None:
+        """(X, x, v, cell fields) of the whole model for a ParaView frame. On ranks that each hold
+        some of the particles they are gathered on rank 0 only (collective; None on the others,
+        which write no frame); else every rank has them, as before."""
+        part = self.partition
+        if part is None or part.numbering is None:
+            return self.model.layout.X if view is None else view.X, self.positions(), self.velocities(), self.cell_fields()
+        root = part.rank == 0
+        x = part.gather_rows(part.owned_nodes, self.solver.x, root=0)
+        v = part.gather_rows(part.owned_nodes, self.solver.v, root=0)
+        cells = {}
+        for t in self.terms[1:]:
+            cells.update({k: part.gather_cells(a, root=0) for k, a in t.cell_fields(self).items()})
+        broken = self.broken_cie() if self.cohesive is not None else None  # every rank (1 byte per CIE)
+        if not root:
+            return None
+        if broken is not None:
+            cells["fragment"] = view.fragment_labels(broken).astype(np.int32)
+        return view.X, x, v, cells
 
     # --- the protocol ----------------------------------------------------------------------------
     def end_stage(self, reason: str = "") -> None:
@@ -388,10 +427,14 @@ class Run:
                 obs(run, row)
         return Every(every, record, "history")
 
-    def fields_action(self, every: int, series: output.FieldSeries, pvd) -> Every:
+    def fields_action(self, every: int, series: output.FieldSeries | None, pvd, view=None) -> Every:
+        """Writes a ParaView frame every `every` steps. view: on ranks that each hold some of the
+        particles, the whole model gathered on rank 0 (series and view None on the others)."""
         def write(run):  # the whole model's mesh and fields (gathered on MPI ranks)
-            series.write(run.solver.time, run.whole_model().X, run.positions(), run.velocities(), run.cell_fields())
-            pvd.write_text(series.pvd_text())
+            frame = run._frame(view)
+            if series is not None and frame is not None:
+                series.write(run.solver.time, *frame)
+                pvd.write_text(series.pvd_text())
         return Every(every, write, "fields")
 
     def migration_actions(self) -> list:
@@ -559,12 +602,21 @@ class Run:
         if field_every:
             pvd = folder.partial("fields.pvd")
             frames = [tuple(f) for f in resume.state.get("frames", [])] if resume is not None else None
-            view = self.whole_model()
-            series = output.FieldSeries(folder.path, "fields", view.cell_nodes, {"particle": view.particle_of_cell.astype(np.int32)},
-                                        frames=frames)
-            if frames:
+            series = None
+            some = self.partition is not None and self.partition.numbering is not None
+            if not some:
+                series = output.FieldSeries(folder.path, "fields", self.model.layout.cell_nodes, self.model.cell_fields(self),
+                                            frames=frames)
+            else:  # ranks holding some of the particles: the whole mesh on rank 0, which writes the frames
+                from fdem.parallel import whole_model
+
+                view = whole_model.of_run(self, self.particles, root=0)
+                if view is not None:
+                    series = output.FieldSeries(folder.path, "fields", view.cell_nodes,
+                                                {"particle": view.particle_of_cell.astype(np.int32)}, frames=frames)
+            if frames and series is not None:
                 pvd.write_text(series.pvd_text())
-            actions.append(self.fields_action(field_every, series, pvd))
+            actions.append(self.fields_action(field_every, series, pvd, view if some else None))
         t0 = wallclock.perf_counter()
         last_write = [t0]
 
@@ -623,11 +675,12 @@ class Run:
         output.plot_energies(folder.partial("energy.png"), history.rows,
                              title or f"fdem {command}: {self.model.n_cells} P{self.model.layout.degree} tets")
         last = history.rows[-1]
+        n_cells, n_nodes, n_particles = self.whole_counts()
         summary = {
             "command": command,
-            "n_cells": self.model.n_cells,
-            "n_nodes": int(self.model.layout.n_nodes),
-            "n_particles": int(self.particles.n_particles),
+            "n_cells": n_cells,
+            "n_nodes": n_nodes,
+            "n_particles": n_particles,
             "order": self.model.layout.degree,
             "dt_s": self.dt,
             "dt_stable_s": self.dt_stable,

@@ -8,9 +8,11 @@ packing all present), or with --checkpoint from the state of a run's checkpoint 
 many ranks: a consolidated or sheared sample, where the membrane presses and fracture faces
 touch; the stage's controls are not run, the step's cost is the same). Each rank reports its
 wall time in the advance, the split of it (bulk and node update, each term), its cells, CIEs,
-contact couples and ghost nodes, its peak resident memory (maxrss_MB), then the time of a
-migration of every particle to the next rank (docs/parallel.md, "Migration") and of the step
-after it. Rank 0 prints one JSON object.
+contact couples and ghost nodes, what its model holds and its peak resident memory after the
+set-up and at the end (maxrss_setup_MB, maxrss_MB), then the time of a migration of every
+particle to the next rank (docs/parallel.md, "Migration") and of the step after it (not on ranks
+that each hold some of the particles, run.halo > 0: they do not migrate). Rank 0 prints one JSON
+object.
 """
 
 from __future__ import annotations
@@ -77,14 +79,14 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     mine["migration_s"] = None if some else wallclock.perf_counter() - t2
     t3 = wallclock.perf_counter()
     solver.advance(1)
-    mine["step_after_migration_s"] = wallclock.perf_counter() - t3
+    mine["step_after_migration_s"] = None if some else wallclock.perf_counter() - t3
     ranks = comm.gather(mine, root=0)
     if comm.Get_rank() != 0:
         return None
     slowest = max(r["wall_s"] for r in ranks)
     return {"ranks": comm.Get_size(), "checkpoint": None if checkpoint is None else str(checkpoint), "time_s": solver.time,
             "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
-            "n_cells": sum(r["cells"] for r in ranks), "n_particles": len(test.sample), "halo_m": test.cfg["run"]["halo"],
+            "n_cells": sum(r["cells"] for r in ranks), "n_particles": len(test.sample), "halo_m": test.cfg["run"]["halo"] if test.share is not None else 0.0,
             "steps_per_s": steps / slowest, "per_rank": ranks}
 
 

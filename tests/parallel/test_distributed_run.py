@@ -378,19 +378,27 @@ def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows
         np.testing.assert_array_equal(b["broken"], a["broken"])
     s1 = json.loads((tmp / "tx1" / "summary.json").read_text())
     s2 = json.loads((tmp / "tx2" / "summary.json").read_text())
-    assert s1["particles_held_per_rank"] == [19] and s1["halo_m"] == 0.0
+    assert s1["particles_held_per_rank"] == [19] and s1["halo_m"] == 0.0 and s2["halo_m"] == 3e-3
     held = s2["particles_held_per_rank"]
     assert len(held) == 2 and max(held) < 19 and sum(held) > 19, held  # a halo, not the whole model
     assert sum(s2["cells_held_per_rank"]) > s1["cells_held_per_rank"][0] > max(s2["cells_held_per_rank"])
+    for k in ("n_cells", "n_nodes", "n_particles"):  # the whole model's, not rank 0's
+        assert s2[k] == s1[k], k
     assert s2["q_peak_Pa"] == s1["q_peak_Pa"] and s2["shear_band"] == s1["shear_band"]
     assert s2["fragment_volumes_m3"] == s1["fragment_volumes_m3"] and len(s1["fragment_volumes_m3"]) > 19
     assert s2["added_mass_fraction"] == pytest.approx(s1["added_mass_fraction"], rel=1e-12) and s1["added_mass_fraction"] > 0
-    for name in ("stress_strain.png", "breakage.png", "deformation.png", "cut_plane.png", "membrane.pvd", "fields.pvd"):
+    for name in ("stress_strain.png", "breakage.png", "deformation.png", "cut_plane.png"):
         assert (tmp / "tx2" / name).is_file(), name
-    frames = sorted((tmp / "tx1" / "fields").glob("*.vtu"))  # ParaView: the whole mesh, its damage and fragments
-    assert len(frames) >= 2
-    for f in frames:
-        assert (tmp / "tx2" / "fields" / f.name).read_bytes() == f.read_bytes(), f.name
+    # ParaView (the whole mesh, its damage and fragments; the membrane) byte for byte
+    same_files(tmp / "tx1", tmp / "tx2", ["fields.pvd", "membrane.pvd", "fields/*.vtu", "membrane/*.vtu"])
+
+
+def same_files(a: Path, b: Path, patterns: list[str]) -> None:
+    for pattern in patterns:
+        names = sorted(f.relative_to(a) for f in a.glob(pattern))
+        assert names and names == sorted(f.relative_to(b) for f in b.glob(pattern)), pattern
+        for n in names:
+            assert (b / n).read_bytes() == (a / n).read_bytes(), n
 
 
 def test_a_triaxial_test_on_ranks_holding_some_particles_killed_and_resumed_writes_the_same_history(local_triaxial_runs, tmp_path):
@@ -402,6 +410,10 @@ def test_a_triaxial_test_on_ranks_holding_some_particles_killed_and_resumed_writ
     p = mpirun(2, TRIAXIAL, tmp_path / "killed", "--resume", *LOCAL, cwd=tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr
     assert (tmp_path / "killed" / "history.csv").read_text() == (whole / "history.csv").read_text()
+    same_files(whole, tmp_path / "killed", ["fields.pvd", "fields/*.vtu"])
+    for f in sorted((whole / "snapshots").glob("*.npz")):
+        a, r = np.load(f), np.load(tmp_path / "killed" / "snapshots" / f.name)
+        np.testing.assert_array_equal(r["x"], a["x"])
 
 
 def test_a_packing_on_two_ranks_places_every_particle_as_one_process_does(tmp_path):
