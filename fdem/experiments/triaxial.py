@@ -489,7 +489,7 @@ class TriaxialTest:
         for target in self.cfg["shear"]["snapshot_strains"]:
             if target not in taken and eps >= target - 0.5 * self.cfg["shear"]["history_strain"]:
                 name = f"snapshot_{len(self.state['snapshots']):02d}.npz"
-                x, broken = run.positions(), run.broken_cie()  # the whole model (collective on MPI ranks)
+                x, broken = run.positions(root=0), run.broken_cie()  # the whole model (collective on MPI ranks)
                 if self.rank == 0:  # the run folder's (the other ranks' scratch folders do not survive a resume)
                     np.savez_compressed(self.out_dir / "snapshots" / name, x=x, broken=broken)
                 self.state["snapshots"].append({"target": target, "eps_a": eps, "file": name, "q_Pa": run.rows[-1]["q_Pa"]})

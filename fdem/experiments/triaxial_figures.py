@@ -49,9 +49,14 @@ def finalize(test, run, folder, summary: dict) -> None:
                     "h0_m": st["h0"], "V0_m3": st["V0"], "strain_rate_per_s": test.eps_dot,
                     "platen_speed_m_per_s": st["velocity"], "d50_m": test.d50, "setup_wall_s": test.setup_wall_s,
                     "history_every_steps": test.history_every})
-    view = run.whole_model()  # collective on MPI ranks the first time; the whole model on every rank
+    # the whole model: on every rank when each holds it; gathered on rank 0 only (None on the
+    # others, whose summary and figures are not kept) when the ranks each hold some particles
+    view = run.whole_model(root=0)
+    broken = run.broken_cie()  # the whole model's (collective)
+    if view is None:
+        return
     volumes = grain_volumes(view)
-    summary.update(fragment_volumes(view, run, volumes))
+    summary.update(fragment_volumes(view, broken, volumes))
     stats = run.solver_stats if hasattr(run, "solver_stats") else {}
     summary["advance_wall_s"] = getattr(run, "advance_wall", math.nan)
     summary["python_wall_s"] = summary["wall_s"] - summary["advance_wall_s"]
@@ -95,13 +100,13 @@ def grain_volumes(view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return vol, poc, np.bincount(poc, weights=vol, minlength=view.n_particles)
 
 
-def fragment_volumes(view, run, volumes) -> dict:
+def fragment_volumes(view, broken: np.ndarray, volumes) -> dict:
     """The volumes of the grains before the test (one per particle) and of the fragments at its
     end (cells joined by intact CIEs), largest first [m^3]: the size distributions before and
-    after (fdem.analysis.breakage). volumes: grain_volumes(view)."""
+    after (fdem.analysis.breakage). broken: the whole model's removed-CIE flags (run.broken_cie());
+    volumes: grain_volumes(view)."""
     vol, _, grains = volumes
-    broken = run.broken_cie() if view.n_cie else None  # the whole model's (collective)
-    pieces = np.bincount(view.fragment_labels(broken), weights=vol) if broken is not None and broken.any() else grains
+    pieces = np.bincount(view.fragment_labels(broken), weights=vol) if view.n_cie and broken.any() else grains
     return {"particle_volumes_m3": sorted(grains.tolist(), reverse=True),
             "fragment_volumes_m3": sorted(pieces.tolist(), reverse=True)}
 

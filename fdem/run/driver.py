@@ -191,7 +191,7 @@ class Run:
             self.node_sets.apply(self.solver, 0.0)  # on MPI ranks the rank's own share of the sets (distribute)
         self.solver.initialise()
         self._joined = None
-        self._whole = None  # whole_model()
+        self._whole: dict = {}  # whole_model(root): the gathered whole model, by root
         self._scratch: dict[str, Path] = {}  # MPI ranks other than 0: out_dir -> scratch folder (output_folder)
         self.rows: list[dict] = []
         self.stop_reason = ""
@@ -310,10 +310,11 @@ class Run:
         total = self.partition.sum(np.array([e[k] for k in keys], dtype=float))
         return {**e, **{k: float(v) for k, v in zip(keys, total)}}
 
-    def positions(self) -> np.ndarray:
-        """The current node positions (n_nodes, 3) of the whole model (on every rank)."""
+    def positions(self, root: int | None = None) -> np.ndarray | None:
+        """The current node positions (n_nodes, 3) of the whole model on every rank (root: on
+        that rank only, None on the others). Collective on MPI ranks."""
         x = self.solver.x
-        return x if self.partition is None else self.partition.gather_rows(self.partition.owned_nodes, x)
+        return x if self.partition is None else self.partition.gather_rows(self.partition.owned_nodes, x, root=root)
 
     def velocities(self) -> np.ndarray:
         """The full-step node velocities (n_nodes, 3) of the whole model (on every rank)."""
@@ -378,15 +379,16 @@ class Run:
         cut = np.concatenate([np.asarray(broken, dtype=bool), np.zeros(len(self._joined), dtype=bool)])
         return fragments.fragment_labels(self.model.n_cells, pairs, cut)
 
-    def whole_model(self):
+    def whole_model(self, root: int | None = None):
         """The whole model's reference geometry and topology (fdem.parallel.whole_model), on every
-        rank; on MPI ranks that each hold some of the particles it is gathered (collective the
-        first time) and kept: call it at the end of a run, for its output."""
-        if self._whole is None:
+        rank. On MPI ranks that each hold some of the particles it is gathered (collective the
+        first time for each root, on every rank alike) and kept, on every rank or, with root, on
+        that rank only (None on the others): call it at the end of a run, for its output."""
+        if root not in self._whole:
             from fdem.parallel import whole_model
 
-            self._whole = whole_model.of_run(self, self.particles)
-        return self._whole
+            self._whole[root] = whole_model.of_run(self, self.particles, root=root)
+        return self._whole[root]
 
     def _frame(self, view) -> tuple | None:
         """(X, x, v, cell fields) of the whole model for a ParaView frame. On ranks that each hold
