@@ -259,6 +259,27 @@ def history(folder: Path) -> tuple[list, np.ndarray]:
     return lines[0].split(","), np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
 
 
+def same_triaxial_histories(a: Path, b: Path, rel: float) -> tuple[dict, np.ndarray]:
+    """Asserts that two triaxial runs' histories agree: the sums over the ranks of their shares
+    (energies, broken area) within `rel` of each column's largest value, since they are added in
+    another order; everything else -- stresses, strains, volumes, platen and membrane forces,
+    counts -- to the bit (the forces on shared objects are summed exactly: core/exact_sum.hpp).
+    Returns (column index by name, a's history)."""
+    k1, h1 = history(a)
+    k2, h2 = history(b)
+    assert k1 == k2 and h1.shape == h2.shape
+    col = {k: i for i, k in enumerate(k1)}
+    sums = {k for k in k1 if k.endswith("_J") or k in ("energy_residual", "Ek_over_W", "broken_area_m2")}
+    for k in k1:
+        if k not in sums:
+            np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
+    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
+    scale[col["energy_residual"]] = 1.0  # already relative to the work
+    worst = (np.abs(h2 - h1) / scale).max(axis=0)
+    assert worst.max() < rel, {k: w for k, w in zip(k1, worst) if w >= rel}
+    return col, h1
+
+
 WEAK = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=1500"]
 
 
@@ -280,24 +301,10 @@ def test_the_triaxial_test_on_two_ranks_gives_the_positions_and_stresses_of_one_
     every particle migrates to the other rank (Run.migrate: its nodes, CIE damage, contact and
     membrane-contact springs); the one process searches at those steps too (Term.resplit)."""
     tmp_path = triaxial_runs
-    k1, h1 = history(tmp_path / "tx1")
-    k2, h2 = history(tmp_path / "tx2")
-    assert k1 == k2 and h1.shape == h2.shape
-    col = {k: i for i, k in enumerate(k1)}
+    col, h1 = same_triaxial_histories(tmp_path / "tx1", tmp_path / "tx2", 1e-12)
     assert h1[-1, col["stage"]] == 1 and h1[-1, col["eps_a"]] >= 0.002  # consolidated and sheared
     assert h1[-1, col["membrane_contact_touching"]] > 0 and h1[-1, col["contact_touching"]] > 0
     assert h1[-1, col["broken_cie"]] > 50
-    # the sums over the ranks of their shares (energies, broken area) are added in another order;
-    # everything else -- stresses, strains, volumes, platen and membrane forces, counts -- is the
-    # same to the bit: the forces on shared objects are summed exactly (core/exact_sum.hpp)
-    sums = {k for k in k1 if k.endswith("_J") or k in ("energy_residual", "Ek_over_W", "broken_area_m2")}
-    for k in k1:
-        if k not in sums:
-            np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
-    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
-    scale[col["energy_residual"]] = 1.0  # already relative to the work
-    worst = (np.abs(h2 - h1) / scale).max(axis=0)
-    assert worst.max() < 1e-12, {k: w for k, w in zip(k1, worst) if w >= 1e-12}
     for f in sorted((tmp_path / "tx1" / "snapshots").glob("*.npz")):  # the whole model's node positions
         a, b = np.load(f), np.load(tmp_path / "tx2" / "snapshots" / f.name)
         np.testing.assert_array_equal(b["x"], a["x"])
@@ -356,20 +363,9 @@ def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows
     (fdem.parallel.whole_model, Partition.gather_cells), the frames byte for byte those of one
     process."""
     tmp = local_triaxial_runs
-    k1, h1 = history(tmp / "tx1")
-    k2, h2 = history(tmp / "tx2")
-    assert k1 == k2 and h1.shape == h2.shape
-    col = {k: i for i, k in enumerate(k1)}
+    col, h1 = same_triaxial_histories(tmp / "tx1", tmp / "tx2", 1e-10)
     assert h1[-1, col["stage"]] == 1 and h1[-1, col["eps_a"]] >= 0.002 and h1[-1, col["broken_cie"]] > 100
     assert h1[-1, col["membrane_contact_touching"]] > 0
-    sums = {k for k in k1 if k.endswith("_J") or k in ("energy_residual", "Ek_over_W", "broken_area_m2")}
-    for k in k1:
-        if k not in sums:
-            np.testing.assert_array_equal(h2[:, col[k]], h1[:, col[k]], err_msg=k)
-    scale = np.maximum(np.abs(h1).max(axis=0), 1e-300)
-    scale[col["energy_residual"]] = 1.0
-    worst = (np.abs(h2 - h1) / scale).max(axis=0)
-    assert worst.max() < 1e-10, {k: w for k, w in zip(k1, worst) if w >= 1e-10}
     snaps = sorted((tmp / "tx1" / "snapshots").glob("*.npz"))
     assert len(snaps) == 2
     for f in snaps:
