@@ -139,7 +139,6 @@ class Partition:
             out[idx] = v
         return out
 
-
     def gather_cells(self, values: np.ndarray, root: int | None = None) -> np.ndarray | None:
         """values (n_cells, ...) of the rank's model, every rank's own cells' rows put together
         by their global numbers, on every rank (root: on that rank only, None on the others;

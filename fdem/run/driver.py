@@ -604,7 +604,7 @@ class Run:
         if field_every:
             pvd = folder.partial("fields.pvd")
             frames = [tuple(f) for f in resume.state.get("frames", [])] if resume is not None else None
-            series = None
+            series, view = None, None
             some = self.partition is not None and self.partition.numbering is not None
             if not some:
                 series = output.FieldSeries(folder.path, "fields", self.model.layout.cell_nodes, self.model.cell_fields(self),
@@ -618,7 +618,7 @@ class Run:
                                                 {"particle": view.particle_of_cell.astype(np.int32)}, frames=frames)
             if frames and series is not None:
                 pvd.write_text(series.pvd_text())
-            actions.append(self.fields_action(field_every, series, pvd, view if some else None))
+            actions.append(self.fields_action(field_every, series, pvd, view))
         t0 = wallclock.perf_counter()
         last_write = [t0]
 
@@ -674,10 +674,10 @@ class Run:
         session = wallclock.perf_counter() - t0
         wall = wall_before + session  # the whole history's, earlier processes (resumed from) included
         command = command or self.name
-        output.plot_energies(folder.partial("energy.png"), history.rows,
-                             title or f"fdem {command}: {self.model.n_cells} P{self.model.layout.degree} tets")
-        last = history.rows[-1]
         n_cells, n_nodes, n_particles = self.whole_counts()
+        output.plot_energies(folder.partial("energy.png"), history.rows,
+                             title or f"fdem {command}: {n_cells} P{self.model.layout.degree} tets")
+        last = history.rows[-1]
         summary = {
             "command": command,
             "n_cells": n_cells,
