@@ -620,6 +620,9 @@ def _command(args) -> int:
         test = TriaxialTest(cfg, comm=comm)
         if talk:
             ranks = f", {comm.Get_size()} MPI ranks" if comm.Get_size() > 1 else ""
+            if test.share is not None:  # the line above describes rank 0's model
+                ranks += (f" (rank 0's model; each rank holds its own particles and those within run.halo = "
+                          f"{cfg['run']['halo']:g} m: {', '.join(str(h[0]) for h in test.held)} of {len(test.sample)} particles)")
             print(f"fdem triaxial: {test.describe()}{ranks}")
             print(f"triaxial: {test.sample_label()}; shearing at {test.eps_dot:.3g} 1/s (I = "
                   f"{inertial_number(test.eps_dot, test.d50, cfg['material']['rho'], cfg['triaxial']['pressure']):.2g}) to "
