@@ -66,13 +66,28 @@ def mpi_world_size() -> int:
     return 1
 
 
+def mpi_world_rank() -> int:
+    """This process's rank among the launcher's (0 outside mpirun), from its environment."""
+    for k in ("OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK"):
+        if os.environ.get(k, "").isdigit():
+            return int(os.environ[k])
+    return 0
+
+
+def _error(text: str) -> None:
+    """One message per job: the errors that reach main under mpirun are the same on every rank
+    (bad input found before the run; a failure during it ends the job in abort_on_error, which
+    names its rank), so rank 0 says it."""
+    if mpi_world_rank() == 0:
+        print(text, file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     ranks = mpi_world_size()
     if ranks > 1 and not getattr(args, "mpi", False):
-        print(f"fdem: error: `fdem {args.command}` runs as one process: under mpirun -n {ranks} every rank would run it "
-              f"whole (on several ranks: fdem elastic, breakage, contact, sample, triaxial, weibull, triaxial-series; docs/parallel.md)",
-              file=sys.stderr)
+        _error(f"fdem: error: `fdem {args.command}` runs as one process: under mpirun -n {ranks} every rank would run it "
+               f"whole (on several ranks: fdem elastic, breakage, contact, sample, triaxial, weibull, triaxial-series; docs/parallel.md)")
         return 2
     try:
         if getattr(args, "out", None):  # before any work: a bad --out is bad input
@@ -81,13 +96,13 @@ def main(argv: list[str] | None = None) -> int:
             check_out_dir(args.out)
         return args.func(args)
     except ConfigError as e:
-        print(f"fdem: error: {e}", file=sys.stderr)
+        _error(f"fdem: error: {e}")
         return 2
     except InstabilityError as e:
-        print(f"fdem: run stopped: {e}", file=sys.stderr)
+        _error(f"fdem: run stopped: {e}")
         return 3
     except FdemError as e:
-        print(f"fdem: error: {e}", file=sys.stderr)
+        _error(f"fdem: error: {e}")
         return 1
 
 

@@ -201,6 +201,17 @@ def test_a_single_particle_cannot_be_split_over_two_ranks(tmp_path):
     assert not (tmp_path / "out" / "summary.json").exists()
 
 
+def test_bad_input_under_mpirun_gives_one_message_not_one_per_rank(tmp_path):
+    """Bad input found before the run is the same on every rank: rank 0 says it, once."""
+    sample = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
+    p = mpirun(2, "-m", "fdem", "triaxial", "--sample", sample, "--set", "triaxial.pressure=-1", "--out", tmp_path / "out",
+               cwd=tmp_path)
+    assert p.returncode == 2
+    err = p.stdout + p.stderr
+    assert err.count("fdem: error:") == 1 and "pressure" in err and "Traceback" not in err
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
 def test_particles_that_migrate_to_the_other_rank_continue_as_in_one_process_bitwise(tmp_path):
     """The press of the tiny sample; every 500 steps every particle moves to the other rank with
     its state (Run.migrate: node positions and velocities, CIE damage and energies, friction
