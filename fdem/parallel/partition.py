@@ -123,14 +123,17 @@ class Partition:
         n_whole = self.numbering.whole.total("nodes")
         return np.concatenate([g, n_whole + np.arange(n_nodes - len(g))]), n_whole + n_nodes - len(g)
 
+    def collect(self, part, root: int | None = None):
+        """Every rank's `part` in rank order: on every rank, or on `root` only (None elsewhere)."""
+        return self.comm.allgather(part) if root is None else self.comm.gather(part, root=root)
+
     def gather_rows(self, nodes_mask: np.ndarray, values: np.ndarray, root: int | None = None) -> np.ndarray | None:
         """values (n_rows, ...) with every rank's own rows (nodes_mask on each rank) put together,
         on every rank (root: on that rank only, None on the others): the state of the whole
         model (for output; not at every step). Collective."""
         values = np.asarray(values)
         glob, n = self.node_numbers(len(values))
-        sent = (glob[np.flatnonzero(nodes_mask)], values[nodes_mask])
-        parts = self.comm.allgather(sent) if root is None else self.comm.gather(sent, root=root)
+        parts = self.collect((glob[np.flatnonzero(nodes_mask)], values[nodes_mask]), root)
         if parts is None:
             return None
         out = np.zeros((n,) + values.shape[1:], dtype=values.dtype)
@@ -149,8 +152,7 @@ class Partition:
             return self.sum(values)
         mine = self.cell_owner == self.rank
         g = self.numbering.global_indices("cells")
-        sent = (g[mine], values[mine])
-        parts = self.comm.allgather(sent) if root is None else self.comm.gather(sent, root=root)
+        parts = self.collect((g[mine], values[mine]), root)
         if parts is None:
             return None
         out = np.zeros((self.numbering.whole.total("cells"),) + values.shape[1:], dtype=values.dtype)

@@ -18,6 +18,7 @@ import numpy as np
 
 from fdem.analysis import fragments
 from fdem.fem import dolfinx_backend
+from fdem.physics import bulk as bulk_mod
 from fdem.physics.contact import exterior_faces
 
 
@@ -74,11 +75,11 @@ def of_run(run, particles, root: int | None = None) -> WholeModel | None:
     cie_facets = np.zeros((0, 2), np.int32) if coh is None or coh.local_facets is None else np.asarray(coh.local_facets)
     part = run.partition
     num = None if part is None else part.numbering
-    n_part = int(model.layout.n_nodes - np.count_nonzero(_free_nodes(model)))
+    n_part = int(np.count_nonzero(bulk_mod.nodes_of_cells(model)))  # the nodes of no cell (a membrane) come after
     if num is None:  # every rank holds the whole model
         return WholeModel(np.asarray(model.layout.X), cn, pc, int(particles.n_particles), vol, cie_cells, cie_facets,
                           ext_c, ext_f, n_part)
-    comm, mine = part.comm, part.cell_owner == part.rank
+    mine = part.cell_owner == part.rank
     g_node, _ = part.node_numbers(model.layout.n_nodes)
     g_cell = num.global_indices("cells")
     g_cie = num.global_indices("cies")
@@ -88,7 +89,7 @@ def of_run(run, particles, root: int | None = None) -> WholeModel | None:
     sent = (g_cell[mine], g_node[cn[mine]], num.ids[pc[mine]], vol[mine],
             g_cie[own_cie], g_cell[cie_cells[own_cie]], cie_facets[own_cie] if len(cie_facets) else cie_facets,
             g_cell[ext_c[own_ext]], ext_f[own_ext])
-    parts = comm.allgather(sent) if root is None else comm.gather(sent, root=root)
+    parts = part.collect(sent, root)
     X = part.gather_rows(part.owned_nodes, np.asarray(model.layout.X), root=root)
     if parts is None:
         return None
@@ -111,8 +112,3 @@ def of_run(run, particles, root: int | None = None) -> WholeModel | None:
     return WholeModel(X, W_cn, W_pc, num.whole.n_particles, W_vol, W_cie, W_fac, ec[order].astype(np.int32),
                       ef[order].astype(np.int32), n_part_whole)
 
-
-def _free_nodes(model) -> np.ndarray:
-    free = np.ones(model.layout.n_nodes, dtype=bool)
-    free[np.asarray(model.layout.cell_nodes).ravel()] = False
-    return free

@@ -372,7 +372,5 @@ def with_mass_scaling_above(model: BulkModel, quantile: float) -> tuple[BulkMode
     scaled, _ = with_mass_scaling(model, cap)
     added = num.gather_own((scaled.element_mass - model.element_mass).sum(axis=1), pc)
     total = num.gather_own(model.element_mass.sum(axis=1), pc)
-    free = np.ones(model.layout.n_nodes, dtype=bool)
-    free[np.asarray(model.layout.cell_nodes).ravel()] = False  # nodes of no cell (a membrane: every rank's)
-    total = np.append(total, model.mass[free])
+    total = np.append(total, model.mass[~nodes_of_cells(model)])  # nodes of no cell (a membrane: every rank's)
     return scaled, math.fsum(added) / math.fsum(total)
