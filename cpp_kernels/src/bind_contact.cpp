@@ -54,10 +54,10 @@ void bind_contact(py::module_ m) {
             d.repartition(particle_owner.data(), particle_owner.size(), cie_global.data(), cie_global.size(), cie_place.size() ? cie_place.data() : nullptr, cie_place.size());
           }, py::arg("particle_owner"), py::arg("cie_global"), py::arg("cie_place"),
            "MPI migration (docs/parallel.md): the particles' new ranks and this rank's CIEs now; then merge_couples, attach_cohesive")
-      .def("set_held", [](contact::Driver& d, py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast> held) {
-            require(held.ndim() == 2, "held must be (ranks, particles)");
-            d.set_held(held.data(), held.shape(0), held.shape(1));
-          }, py::arg("held"), "(ranks, particles) which ranks' models hold each particle of this model (after set_partition)")
+      .def("set_ghost_elements", &contact::Driver::set_ghost_elements, py::arg("on"),
+           "each rank's model holds its own particles; the others' elements near them come as ghost copies at every search "
+           "(after set_partition; docs/parallel.md)")
+      .def_property_readonly("n_ghost_elements", &contact::Driver::n_ghost_elements, "other ranks' elements received at the last search")
       .def("set_global_numbers", [](contact::Driver& d, carray<std::int32_t> nodes, carray<std::int32_t> elements) {
             d.set_global_numbers(nodes.data(), nodes.size(), elements.data(), elements.size());
           }, py::arg("nodes"), py::arg("elements"),

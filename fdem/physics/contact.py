@@ -137,10 +137,8 @@ class ContactModel(Term):
         self.driver.set_global_numbers(nodes.astype(np.int32), element_numbers(self.driver, partition))
         self.driver.set_partition(partition.kernel, partition.local_owner, np.ascontiguousarray(cie_global, dtype=np.int32),
                                   cie_places(partition))
-        if partition.numbering is not None:  # which ranks' models hold each of this model's particles
-            ids = partition.numbering.ids
-            held = np.array([np.isin(ids, other) for other in partition.comm.allgather(ids)], dtype=np.uint8)
-            self.driver.set_held(held)
+        if partition.numbering is not None:  # a model of some particles: the others' elements come as ghost copies
+            self.driver.set_ghost_elements(True)
         if coh is not None and coh.n_cie:
             self.driver.attach_cohesive(coh.elements)
         return self

@@ -16,9 +16,9 @@ restart-migrated  as restart, the particles moved to the next rank before the ch
          restored run (built with the first split) takes the split the checkpoint was written on
 sets     pressed by prescribed node sets instead of platens (`[boundary]`: the nodes within 3 mm
          of the bottom held, those within 3 mm of the top moving down at 3 m/s)
-press-local  as press, each rank holding only its own particles and those within 3 mm of them
-         (fdem.parallel.local_model: split before meshing, each rank meshing its part)
-press-local-thin  the same with no halo: a rank's model then misses particles its own come near
+press-local  as press, each rank holding only its own particles (fdem.parallel.local_model: split
+         before meshing, each rank meshing its part; the other rank's contact elements near them
+         come as ghost copies at every search)
 press-some, press-local-some  press, and press-local, with only particles 1, 11 and 12 breakable
          (particles of no CIE merged: a continuous layout inside them; a rank's model may hold no
          CIE) and the time step estimated (time.dt = 0: the Lanczos estimate over the ranks)
@@ -46,10 +46,7 @@ from fdem.samples import sample as sample_mod
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 
 
-LOCAL_MARGIN = 3e-3  # m: the halo of a rank's model (press-local): the contact buffer (1.3 mm) and the run's moves
-
-
-def build(mode: str, comm, margin: float | None = None, extra: tuple = ()) -> Run:
+def build(mode: str, comm, own: bool = False, extra: tuple = ()) -> Run:
     sets = ["mesh.order=1", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
             "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1", *extra]
     if mode == "press":
@@ -65,13 +62,12 @@ def build(mode: str, comm, margin: float | None = None, extra: tuple = ()) -> Ru
         cfg["platens"] = {"bottom": {**PLATEN.defaults(), "at": "z_min"},
                           "top": {**PLATEN.defaults(), "at": "z_max", "velocity": [0.0, 0.0, -3.0]}}
     sample = sample_mod.load(SAMPLE)
-    if margin is not None:  # each rank its own particles and those within `margin` of them
+    if own:  # each rank its own particles only
         from fdem.parallel.blocks import ParticleShare
-        from fdem.parallel.local_model import local_particles, particle_boxes, split_sample
+        from fdem.parallel.local_model import split_sample
 
         owner = split_sample(sample, comm.Get_size(), 0.5, h_relative=True)
-        ids = (local_particles(particle_boxes(sample), owner, comm.Get_rank(), margin) if margin >= 0
-               else np.flatnonzero(owner == comm.Get_rank()))  # no halo at all
+        ids = np.flatnonzero(owner == comm.Get_rank())
         particles = sample.mesh(0.5, order=1, h_relative=True, ids=ids)
         return Run.from_config(cfg, particles=particles, name="tiny", comm=comm, share=ParticleShare(owner, comm))
     particles = sample.mesh(0.5, order=1, h_relative=True)
@@ -118,10 +114,10 @@ def main(out: str, mode: str, steps: int) -> None:
     comm = MPI.COMM_WORLD
     if mode in ("restart", "restart-migrated"):
         return restart(out, steps, comm, migrated=mode == "restart-migrated")
-    margin = {"press-local": LOCAL_MARGIN, "press-local-thin": -1.0, "press-local-some": LOCAL_MARGIN}.get(mode)
+    own = mode.startswith("press-local")
     # "-some": 3 breakable particles of the 19 (a rank's model may hold none), the step estimated (time.dt = 0)
     extra = ('cohesive.breakable="1,11,12"', "time.dt=0") if mode.endswith("-some") else ()
-    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, margin, extra)
+    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, own, extra)
     owners = []
     if mode == "migrate-renumbered" and run.partition is not None:
         d = run.contact.driver
@@ -151,7 +147,7 @@ def main(out: str, mode: str, steps: int) -> None:
     x = run.positions()
     # (rank, own particle, other particle) of every couple of a rank's own element with one of another particle
     partners = np.zeros((0, 3), dtype=np.int64)
-    if run.partition is not None:
+    if run.partition is not None and run.partition.numbering is None:  # the whole model's element numbers
         pc = np.asarray(particles.particle_of_cell)
         per_cell = 1 if run.model.layout.degree == 1 else 8  # P2: 8 sub-tets per cell
         pq = particles.ids[pc[run.contact.driver.pairs() // per_cell]]  # the sample's particle numbers
@@ -173,7 +169,7 @@ def main(out: str, mode: str, steps: int) -> None:
     if comm.Get_rank() == 0:
         keys = sorted(rows[0])
         np.savez(out, keys=np.array(keys), dt=np.array([run.dt]), omega2=np.array([run.step_estimate.omega2]), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
-                 momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes]),
+                 momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes, run.contact.driver.n_ghost_elements]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
                  migrations=np.array([run.migrations]), partners=partners, buffer=np.array([run.contact.buffer]),
                  moved=np.array([moved]), held=held, refused=np.array(refused),

@@ -13,8 +13,10 @@
 // Threads: every pair writes its own slots, the couples in contact add them to their nodes in
 // slot order (serially), energies are summed in pair order: bitwise the same for any thread count.
 // MPI ranks (set_partition, docs/parallel.md): each rank computes the couples with an element of
-// its own particles, on ghost copies of the other ranks' elements near them (parallel::NodeHalo);
-// update() is then collective.
+// its own particles, on ghost copies of the other ranks' elements near them (parallel::NodeHalo):
+// elements its model holds too (the whole model on every rank), or, for a model of its own
+// particles only, ghost elements received at every search (set_ghost_elements); update() is
+// then collective.
 // Doc: docs/contact.md.
 #pragma once
 
@@ -31,6 +33,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -163,6 +166,7 @@ class Driver : public core::ForceTerm {
   void repartition(const std::int32_t* particle_owner, std::ptrdiff_t n_particles, const std::int32_t* cie_global, std::ptrdiff_t n_cie_local,
                    const std::int32_t* cie_place = nullptr, std::ptrdiff_t n_place = 0) {
     if (!distributed_) throw std::logic_error("contact: repartition of a driver that is not distributed (set_partition first)");
+    if (ghosts_) throw std::logic_error("contact: no migration with ghost elements (each rank's model holds its own particles)");
     check_owners(particle_owner, n_particles, comm_);
     assign_owners(particle_owner, cie_global, n_cie_local, cie_place, n_place);
     cie_.reset();
@@ -173,7 +177,7 @@ class Driver : public core::ForceTerm {
   std::vector<std::uint8_t> couple_records() const {
     core::Archive a;
     std::vector<CandidatePair> p(pairs_);  // named by global element numbers: the ranks' models differ
-    for (CandidatePair& q : p) q = {elem_ids_.global(q.i), elem_ids_.global(q.j)};
+    for (CandidatePair& q : p) q = {elem_global(q.i), elem_global(q.j)};
     std::vector<PlatenPair> pp(ppairs_);
     for (PlatenPair& q : pp) q.elem = elem_ids_.global(q.elem);
     a.put(p);
@@ -186,6 +190,11 @@ class Driver : public core::ForceTerm {
   /// keeps those with an element of its own, a couple computed on two ranks once (the springs
   /// are alike). The next update's search carries their springs over as after any search.
   void merge_couples(const std::vector<std::vector<std::uint8_t>>& parts) {
+    if (ghosts_) {  // no migration (repartition): only a search at the next update, the couples kept (Term.resplit)
+      separation_.clear();
+      dirty_ = true;
+      return;
+    }
     std::vector<std::pair<CandidatePair, FrictionState>> tt;
     std::vector<std::pair<PlatenPair, FrictionState>> tp;
     for (const auto& bytes : parts) {
@@ -277,17 +286,27 @@ class Driver : public core::ForceTerm {
     node_ids_ = n_nodes ? parallel::GlobalIds::table(node_global, n_nodes, "contact nodes") : parallel::GlobalIds::identity(topo.n_nodes);
     elem_ids_ = n_elems ? parallel::GlobalIds::table(elem_global, n_elems, "contact elements") : parallel::GlobalIds::identity(topo.n_elems);
   }
-  /// held[r * n_particles + p]: rank r's model holds this model's particle p (the ranks' models
-  /// hold their own particles and a halo: fdem.parallel.local_model). At a search an element
-  /// goes to the ranks whose particles it comes near and that hold it; near a rank that does not
-  /// hold it, the search stops with a message (the halo is too small). Never set: all hold all.
-  void set_held(const std::uint8_t* held, std::ptrdiff_t n_ranks, std::ptrdiff_t n_particles) {
-    if (n_ranks != comm_.size() || n_particles != n_topo_particles())
-      throw std::invalid_argument("contact: set_held needs (ranks " + std::to_string(comm_.size()) + ") x (particles " +
-                                  std::to_string(n_topo_particles()) + ") flags");
-    held_.assign(held, held + n_ranks * n_particles);
-    n_held_particles_ = n_particles;
+  /// Ghost elements (docs/parallel.md, "Ghost elements"): each rank's model
+  /// holds its own particles only; at a search every rank sends every other its active elements
+  /// that come within the buffer of that rank's particles (their nodes' positions and
+  /// velocities, whole-model numbers and face stiffnesses), and the receiver appends them as
+  /// ghost elements, their nodes kept current every step. The couples are then those of one
+  /// process, in its order (sorted by whole-model element numbers). After set_partition.
+  void set_ghost_elements(bool on) {
+    if (on && !distributed_) throw std::logic_error("contact: set_ghost_elements before set_partition");
+    ghosts_ = on;
+    en_ext_.assign(topo.elem_nodes.begin(), topo.elem_nodes.end());
+    ghost_elem_global_.clear();
+    ghost_node_global_.clear();
+    xe_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);
+    ve_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);
+    kface_.resize(static_cast<std::size_t>(topo.n_elems));
+    amax_.resize(static_cast<std::size_t>(topo.n_elems));
+    elem_owner_.resize(static_cast<std::size_t>(topo.n_elems));
+    dirty_ = true;
   }
+  bool ghost_elements() const { return ghosts_; }
+  std::size_t n_ghost_elements() const { return ghost_elem_global_.size(); }
   bool distributed() const { return distributed_; }
   int rank() const { return comm_.rank(); }
   std::size_t n_ghost_nodes() const { return halo_.n_ghost(); }
@@ -317,6 +336,12 @@ class Driver : public core::ForceTerm {
               const std::uint8_t* softened = nullptr) {
     using clock = std::chrono::steady_clock;
     const auto t0 = clock::now();
+    if (ghosts_) {  // this model's nodes, then the ghost nodes (kept from the last exchange)
+      std::copy(x, x + 3 * topo.n_nodes, xe_.begin());
+      std::copy(v, v + 3 * topo.n_nodes, ve_.begin());
+      x = xe_.data();
+      v = ve_.data();
+    }
     bool search = dirty_;
     if (topo.n_cie > 0) {
       if (!removed) throw std::invalid_argument("contact: the topology has CIEs but no removal flags were given");
@@ -347,6 +372,10 @@ class Driver : public core::ForceTerm {
       search = d[0] > 0.0 || moved_ > 0.5 * params.buffer;
       if (search) refresh_remote(xw, vw, removed, n_removed, softened);
       else halo_.exchange(comm_, xw, vw);
+      if (ghosts_) {  // refresh_remote has renewed the ghost nodes (and may have moved the arrays)
+        x = xe_.data();
+        v = ve_.data();
+      }
     } else if (!search) {
       moved_ = bp_.max_displacement(x);  // +inf before the first search
       search = moved_ > 0.5 * params.buffer;
@@ -466,6 +495,21 @@ class Driver : public core::ForceTerm {
       a.tag("ranks", comm_.size());
       a.put(removed_all_);
       a.put(softened_all_);
+      a.tag("ghost elements", ghosts_ ? 1 : 0);
+      if (ghosts_) {
+        a.put(en_ext_);
+        a.put(ghost_elem_global_);
+        a.put(ghost_node_global_);
+        a.put(kface_);
+        a.put(amax_);
+        a.put(elem_owner_);
+        // the ghost nodes as last received: the next update's rebuild test reads them
+        a.put(std::vector<double>(xe_.begin() + 3 * topo.n_nodes, xe_.end()));
+        a.put(std::vector<double>(ve_.begin() + 3 * topo.n_nodes, ve_.end()));
+        a.put(keys_);
+        a.put(pair_kt_);
+        a.put(pair_booked_);
+      }
     }
   }
   /// A search at the next update, whatever moved (benchmarks: the distance bounds of a fresh list).
@@ -509,6 +553,29 @@ class Driver : public core::ForceTerm {
       a.expect("ranks", comm_.size());
       a.get(removed_all_);
       a.get(softened_all_);
+      a.expect("ghost elements", ghosts_ ? 1 : 0);
+      if (ghosts_) {
+        a.get(en_ext_);
+        a.get(ghost_elem_global_);
+        a.get(ghost_node_global_);
+        a.get(kface_);
+        a.get(amax_);
+        a.get(elem_owner_);
+        std::vector<double> gx, gv;
+        a.get(gx);
+        a.get(gv);
+        a.get(keys_);
+        a.get(pair_kt_);
+        a.get(pair_booked_);
+        const std::size_t ng = ghost_node_global_.size(), ne = static_cast<std::size_t>(topo.n_elems) + ghost_elem_global_.size();
+        if (en_ext_.size() != 4 * ne || kface_.size() != ne || amax_.size() != ne || elem_owner_.size() != ne || gx.size() != 3 * ng ||
+            gv.size() != 3 * ng || keys_.size() != pairs_.size() || pair_kt_.size() != pairs_.size() || pair_booked_.size() != pairs_.size())
+          throw std::invalid_argument("contact: the checkpoint's ghost elements do not match its pairs");
+        xe_.resize(3 * static_cast<std::size_t>(topo.n_nodes));
+        ve_.resize(3 * static_cast<std::size_t>(topo.n_nodes));
+        xe_.insert(xe_.end(), gx.begin(), gx.end());
+        ve_.insert(ve_.end(), gv.begin(), gv.end());
+      }
       build_halo();  // collective: every rank loads its own checkpoint
     }
     build_dense_gather();  // derived from the candidate pairs and the slots
@@ -537,6 +604,7 @@ class Driver : public core::ForceTerm {
     return params.kt_ratio * platens[static_cast<std::size_t>(p.platen)].penalty * amax_[static_cast<std::size_t>(p.elem)];
   }
   ContactPairType pair_type(const CandidatePair& p) const {
+    if (is_ghost(p.i) || is_ghost(p.j)) return ContactPairType::ParticleParticle;  // another rank's particle
     return topo.particle[static_cast<std::size_t>(topo.cell_of(p.i))] == topo.particle[static_cast<std::size_t>(topo.cell_of(p.j))]
                ? ContactPairType::BrokenInterface
                : ContactPairType::ParticleParticle;
@@ -611,7 +679,8 @@ class Driver : public core::ForceTerm {
  private:
   struct ElementExclusion {
     const Topology* t;
-    bool operator()(std::int32_t i, std::int32_t j) const { return t->elements_excluded(i, j); }
+    // a ghost element (set_ghost_elements: ids from topo.n_elems on) is another particle's: never excluded
+    bool operator()(std::int32_t i, std::int32_t j) const { return i < t->n_elems && j < t->n_elems && t->elements_excluded(i, j); }
   };
 
   BroadPhase bp_;
@@ -695,16 +764,24 @@ class Driver : public core::ForceTerm {
     return f >= 0 && topo.face_may_free[static_cast<std::size_t>(4 * topo.cell_of(e) + f)];
   }
 
+  // The nodes of element e: the topology's, or a ghost element's (ghost nodes from topo.n_nodes on).
+  const std::int32_t* enodes(std::int32_t e) const {
+    return ghosts_ ? &en_ext_[4 * static_cast<std::size_t>(e)] : &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
+  }
+  bool is_ghost(std::int32_t e) const { return e >= topo.n_elems; }
+  std::int32_t elem_global(std::int32_t e) const {
+    return is_ghost(e) ? ghost_elem_global_[static_cast<std::size_t>(e - topo.n_elems)] : elem_ids_.global(e);
+  }
   Mat34 gather(const double* x, std::int32_t e) const {
     Mat34 y;
-    const std::int32_t* en = &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
+    const std::int32_t* en = enodes(e);
     for (int k = 0; k < 4; ++k)
       for (int d = 0; d < 3; ++d) y(d, k) = x[3 * static_cast<std::size_t>(en[k]) + static_cast<std::size_t>(d)];
     return y;
   }
   Eigen::Vector3d point_velocity(const double* v, std::int32_t e, const Eigen::Vector4d& w) const {
     Eigen::Vector3d u = Eigen::Vector3d::Zero();
-    const std::int32_t* en = &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
+    const std::int32_t* en = enodes(e);
     for (int k = 0; k < 4; ++k) u += w[k] * Eigen::Map<const Eigen::Vector3d>(v + 3 * static_cast<std::size_t>(en[k]));
     return u;
   }
@@ -716,15 +793,27 @@ class Driver : public core::ForceTerm {
   std::vector<std::int32_t> cie_owner_, cie_global_;   // [cie] rank; [this rank's CIE] topology CIE
   std::vector<std::int32_t> cie_place_;                // [cie] place among its owner's flags (empty: increasing order)
   parallel::GlobalIds node_ids_, elem_ids_;            // the whole model's numbers (set_global_numbers)
-  std::vector<std::uint8_t> held_;                     // [rank][particle] rank's model holds it (set_held; empty: all)
   double hmin_whole_ = 0.0;                            // set_min_face_height (0: this model's own)
   std::ptrdiff_t n_particles_ = 0;                     // the topology's particles (setup)
-  std::ptrdiff_t n_held_particles_ = 0;
   std::vector<std::uint8_t> removed_all_, softened_all_;  // [cie] flags in the topology's numbering
   double own_box_[6] = {0, 0, 0, 0, 0, 0};                // box of this rank's active elements at the last search
   std::vector<std::uint32_t> fresh_;                      // [node] stamp of the search that last received it
   std::uint32_t stamp_ = 0;
   parallel::NodeHalo halo_;
+  // Ghost elements (set_ghost_elements): the other ranks' active elements near this rank's
+  // particles, received at each search and numbered after the topology's (topo.n_elems + k);
+  // their nodes after its nodes (topo.n_nodes + k). x and v are read from xe_ and ve_: this
+  // model's nodes copied at every update, then the ghost nodes from their owners.
+  bool ghosts_ = false;
+  std::vector<std::int32_t> en_ext_;               // [elem][4] the topology's elements' nodes, then the ghosts'
+  std::vector<std::int32_t> ghost_elem_global_;    // [ghost element] whole-model number
+  std::vector<std::int32_t> ghost_node_global_;    // [ghost node] whole-model number
+  std::vector<double> xe_, ve_;                    // [node][3] this model's nodes, then the ghost nodes
+  std::vector<CandidatePair> keys_, old_keys_;     // [pair] its elements' whole-model numbers (i < j): the pair order
+  std::vector<double> pair_kt_, old_pair_kt_;      // [pair] tangential penalty (a ghost's number changes at a search)
+  std::vector<std::uint8_t> pair_booked_, old_pair_booked_;  // [pair] this rank books its energies
+  std::ptrdiff_t n_all_elems() const { return ghosts_ ? static_cast<std::ptrdiff_t>(en_ext_.size() / 4) : topo.n_elems; }
+  std::ptrdiff_t n_ghost_node_slots() const { return static_cast<std::ptrdiff_t>(ghost_node_global_.size()); }
 
   bool owned(std::int32_t e) const { return !distributed_ || elem_owner_[static_cast<std::size_t>(e)] == comm_.rank(); }
   // Couple q's energies are booked by one rank: a tet pair's by its first element's rank.
@@ -741,7 +830,8 @@ class Driver : public core::ForceTerm {
   // couple of this rank can involve; search_elements looks at no other).
   void refresh_remote(double* x, double* v, const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
     const int me = comm_.rank(), size = comm_.size();
-    {  // every rank takes part, also one whose model has no CIEs (models of some particles)
+    // the other ranks' CIE flags: a model of its own particles (ghost elements) holds none of theirs
+    if (!ghosts_) {  // every rank takes part, also one whose model has no CIEs
       std::vector<std::uint8_t> flags;  // this rank's CIEs: bit 0 removed, bit 1 softened
       for (std::int32_t g : cie_global_)
         flags.push_back(static_cast<std::uint8_t>((removed[g] ? 1 : 0) | (softened && softened[g] ? 2 : 0)));
@@ -799,6 +889,10 @@ class Driver : public core::ForceTerm {
     std::vector<int> nbox;
     const std::vector<double> boxes = comm_.allgatherv(std::vector<double>(own_box_, own_box_ + 6));
     const std::vector<double> pboxes = comm_.allgatherv(pbox, &nbox);
+    if (ghosts_) {
+      receive_ghosts(x, v, boxes, pboxes, nbox);
+      return;
+    }
     std::vector<std::vector<std::int32_t>> ids(static_cast<std::size_t>(size));
     std::vector<std::vector<double>> vals(static_cast<std::size_t>(size));
     std::vector<std::int32_t> mark(static_cast<std::size_t>(topo.n_nodes), 0);  // r + 1: listed for rank r
@@ -818,9 +912,6 @@ class Driver : public core::ForceTerm {
         bool near = false;
         for (std::size_t k = 0; k < n_r && !near; ++k) near = boxes_near(a, P + 6 * k);
         if (!near) continue;
-        if (!held_by(r, particle_of(e)))
-          throw std::runtime_error("contact: an element of this rank's particle " + std::to_string(particle_of(e)) + " came within the search " +
-                                   "buffer of rank " + std::to_string(r) + "'s particles, whose model does not hold it (its halo is too small)");
         for (int k = 0; k < 4; ++k) {
             const std::int32_t n = topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)];
           if (mark[static_cast<std::size_t>(n)] != r + 1) {
@@ -846,12 +937,105 @@ class Driver : public core::ForceTerm {
         const std::int32_t n = node_ids_.local(g);
         if (n < 0)
           throw std::runtime_error("contact: rank " + std::to_string(r) + " sent node " + std::to_string(g) + " of an element near rank " +
-                                   std::to_string(me) + "'s particles, which its model does not hold (its halo is too small)");
+                                   std::to_string(me) + "'s particles, which its model does not hold (a model of some particles needs set_ghost_elements)");
         for (double* dst : {x, v})
           for (int d = 0; d < 3; ++d) dst[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)] = *b++;
         fresh_[static_cast<std::size_t>(n)] = stamp_;
       }
     }
+  }
+  // Ghost elements (set_ghost_elements): to every other rank r, this rank's active elements
+  // within the buffer of r's box and of one of r's particles' boxes (as refresh_remote's nodes),
+  // each with its whole-model number, its nodes' numbers, its face stiffness and largest face;
+  // their nodes' x and v once per rank. From every other rank, in rank order, the same: the
+  // ghost tables are made anew (ghost nodes numbered from topo.n_nodes, elements from
+  // topo.n_elems, in the order received: deterministic).
+  void receive_ghosts(const double* x, const double* v, const std::vector<double>& boxes, const std::vector<double>& pboxes,
+                      const std::vector<int>& nbox) {
+    const int me = comm_.rank(), size = comm_.size();
+    const std::size_t S = static_cast<std::size_t>(size);
+    std::vector<std::vector<std::int32_t>> eids(S), nids(S);
+    std::vector<std::vector<double>> evals(S), nvals(S);
+    std::vector<std::int32_t> mark(static_cast<std::size_t>(topo.n_nodes), 0);  // r + 1: listed for rank r
+    std::size_t first_box = 0;
+    for (int r = 0; r < size; ++r) {
+      const std::size_t n_r = static_cast<std::size_t>(nbox[static_cast<std::size_t>(r)]) / 6;
+      const double* P = pboxes.data() + first_box;
+      first_box += 6 * n_r;
+      if (r == me) continue;
+      const double* B = &boxes[6 * static_cast<std::size_t>(r)];
+      const std::size_t R = static_cast<std::size_t>(r);
+      for (std::int32_t e : topo.active) {
+        if (!owned(e)) continue;
+        double a[6];
+        elem_box(x, e, a);
+        if (!boxes_near(a, B)) continue;
+        bool near = false;
+        for (std::size_t k = 0; k < n_r && !near; ++k) near = boxes_near(a, P + 6 * k);
+        if (!near) continue;
+        eids[R].push_back(elem_ids_.global(e));
+        const std::int32_t* en = &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
+        for (int k = 0; k < 4; ++k) {
+          const std::int32_t n = en[k];
+          eids[R].push_back(node_ids_.global(n));
+          if (mark[static_cast<std::size_t>(n)] == r + 1) continue;
+          mark[static_cast<std::size_t>(n)] = r + 1;
+          nids[R].push_back(node_ids_.global(n));
+          for (const double* src : {x, v})
+            for (int d = 0; d < 3; ++d) nvals[R].push_back(src[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
+        }
+        evals[R].push_back(kface_[static_cast<std::size_t>(e)]);
+        evals[R].push_back(amax_[static_cast<std::size_t>(e)]);
+      }
+    }
+    const auto in_eids = comm_.alltoallv(eids);
+    const auto in_evals = comm_.alltoallv(evals);
+    const auto in_nids = comm_.alltoallv(nids);
+    const auto in_nvals = comm_.alltoallv(nvals);
+    const std::size_t ne = static_cast<std::size_t>(topo.n_elems), nn = static_cast<std::size_t>(topo.n_nodes);
+    en_ext_.resize(4 * ne);
+    kface_.resize(ne);
+    amax_.resize(ne);
+    elem_owner_.resize(ne);
+    ghost_elem_global_.clear();
+    ghost_node_global_.clear();
+    xe_.resize(3 * nn);
+    ve_.resize(3 * nn);
+    std::unordered_map<std::int32_t, std::int32_t> slot;  // ghost node: whole-model number -> number here
+    for (int r = 0; r < size; ++r) {
+      if (r == me) continue;
+      const auto& ni = in_nids[static_cast<std::size_t>(r)];
+      const double* b = in_vals_check(in_nvals[static_cast<std::size_t>(r)], 6 * ni.size(), r);
+      for (const std::int32_t g : ni) {
+        slot[g] = static_cast<std::int32_t>(nn + ghost_node_global_.size());
+        ghost_node_global_.push_back(g);
+        for (int d = 0; d < 3; ++d) xe_.push_back(*b++);
+        for (int d = 0; d < 3; ++d) ve_.push_back(*b++);
+      }
+    }
+    for (int r = 0; r < size; ++r) {
+      if (r == me) continue;
+      const auto& ei = in_eids[static_cast<std::size_t>(r)];
+      const std::size_t n_e = ei.size() / 5;
+      const double* b = in_vals_check(in_evals[static_cast<std::size_t>(r)], 2 * n_e, r);
+      for (std::size_t k = 0; k < n_e; ++k) {
+        ghost_elem_global_.push_back(ei[5 * k]);
+        for (int a = 1; a < 5; ++a) {
+          const auto it = slot.find(ei[5 * k + static_cast<std::size_t>(a)]);
+          if (it == slot.end()) throw std::runtime_error("contact: rank " + std::to_string(r) + " sent a ghost element without its nodes");
+          en_ext_.push_back(it->second);
+        }
+        kface_.push_back(*b++);
+        amax_.push_back(*b++);
+        elem_owner_.push_back(r);
+      }
+    }
+    if (ghost_elem_global_.size() > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) - ne)
+      throw std::runtime_error("contact: too many ghost elements for 32-bit ids");
+  }
+  const double* in_vals_check(const std::vector<double>& vals, std::size_t expect, int r) const {
+    if (vals.size() != expect) throw std::runtime_error("contact: rank " + std::to_string(r) + " sent malformed ghost records");
+    return vals.data();
   }
   void elem_box(const double* x, std::int32_t e, double* a) const {
     const Mat34 y = gather(x, e);
@@ -873,12 +1057,22 @@ class Driver : public core::ForceTerm {
   }
   std::int32_t particle_of(std::int32_t e) const { return topo.particle[static_cast<std::size_t>(topo.cell_of(e))]; }
   std::ptrdiff_t n_topo_particles() const { return n_particles_; }
-  // Does rank r's model hold this model's particle p (set_held; every particle if never set)?
-  bool held_by(int r, std::int32_t p) const {
-    return held_.empty() || held_[static_cast<std::size_t>(r) * static_cast<std::size_t>(n_held_particles_) + static_cast<std::size_t>(p)];
-  }
   // After a search: the ghost nodes this rank reads, from their owners, every step.
   void build_halo() {
+    if (ghosts_) {  // the ghost elements' nodes, asked for by their whole-model numbers
+      std::vector<std::vector<std::int32_t>> need(static_cast<std::size_t>(comm_.size())), ask(need.size());
+      for (const CandidatePair& p : pairs_)
+        for (std::int32_t e : {p.i, p.j})
+          if (is_ghost(e))
+            for (int k = 0; k < 4; ++k) need[static_cast<std::size_t>(elem_owner_[static_cast<std::size_t>(e)])].push_back(enodes(e)[k]);
+      for (std::size_t r = 0; r < need.size(); ++r) {
+        std::sort(need[r].begin(), need[r].end());
+        need[r].erase(std::unique(need[r].begin(), need[r].end()), need[r].end());
+        for (std::int32_t n : need[r]) ask[r].push_back(ghost_node_global_[static_cast<std::size_t>(n - topo.n_nodes)]);
+      }
+      halo_.build_named(comm_, need, ask, node_ids_);
+      return;
+    }
     std::vector<std::vector<std::int32_t>> need(static_cast<std::size_t>(comm_.size()));
     for (const CandidatePair& p : pairs_)
       for (std::int32_t e : {p.i, p.j})
@@ -895,6 +1089,12 @@ class Driver : public core::ForceTerm {
   std::vector<std::int32_t> search_elements(const double* x) const {
     if (!distributed_) return topo.active;
     std::vector<std::int32_t> keep;
+    if (ghosts_) {  // its own active elements, then every ghost (all near its particles)
+      for (std::int32_t e : topo.active)
+        if (owned(e)) keep.push_back(e);
+      for (std::ptrdiff_t e = topo.n_elems; e < n_all_elems(); ++e) keep.push_back(static_cast<std::int32_t>(e));
+      return keep;
+    }
     for (std::int32_t e : topo.active) {
       bool take = owned(e);
       if (!take) {
@@ -911,15 +1111,20 @@ class Driver : public core::ForceTerm {
     // Tet-tet candidates, friction carried by pair key.
     old_pairs_.swap(pairs_);
     old_fric_.swap(fric_);
+    old_keys_.swap(keys_);
+    old_pair_kt_.swap(pair_kt_);
+    old_pair_booked_.swap(pair_booked_);
     const ElementExclusion ex{&topo};
     const std::vector<std::int32_t> look = search_elements(x);
-    pairs_ = bp_.build(x, static_cast<std::size_t>(topo.n_nodes), topo.elem_nodes.data(), 4, static_cast<std::size_t>(topo.n_elems),
-                       look.data(), look.size(), ex);
+    pairs_ = bp_.build(x, static_cast<std::size_t>(topo.n_nodes + n_ghost_node_slots()), ghosts_ ? en_ext_.data() : topo.elem_nodes.data(), 4,
+                       static_cast<std::size_t>(n_all_elems()), look.data(), look.size(), ex);
     if (distributed_)  // the couples of this rank: an element of its own
       pairs_.erase(std::remove_if(pairs_.begin(), pairs_.end(), [&](const CandidatePair& p) { return !owned(p.i) && !owned(p.j); }), pairs_.end());
+    if (ghosts_) order_by_global();
     keep_near_pairs(x);
     list_pair_elems();
-    match_pairs(old_pairs_, pairs_, match_);
+    if (ghosts_) match_pairs(old_keys_, keys_, match_);
+    else match_pairs(old_pairs_, pairs_, match_);
     fric_.assign(pairs_.size(), FrictionState{});
     used_.assign(old_pairs_.size(), 0);
     for (std::size_t q = 0; q < pairs_.size(); ++q)
@@ -929,9 +1134,18 @@ class Driver : public core::ForceTerm {
       }
     for (std::size_t o = 0; o < old_pairs_.size(); ++o)
       if (!used_[o] && old_fric_[o].spring.squaredNorm() > 0.0) {
-        const double r = release_friction(old_fric_[o], kt_pair(old_pairs_[o]));
-        if (owned(old_pairs_[o].i)) e_friction_ += r;
+        // a ghost element's number of the last search may now be another's: its pair's values then
+        const double r = release_friction(old_fric_[o], ghosts_ ? old_pair_kt_[o] : kt_pair(old_pairs_[o]));
+        if (ghosts_ ? old_pair_booked_[o] != 0 : owned(old_pairs_[o].i)) e_friction_ += r;
       }
+    if (ghosts_) {
+      pair_kt_.resize(pairs_.size());
+      pair_booked_.resize(pairs_.size());
+      for (std::size_t q = 0; q < pairs_.size(); ++q) {
+        pair_kt_[q] = kt_pair(pairs_[q]);
+        pair_booked_[q] = booked(q);
+      }
+    }
     // Tet-platen candidates: a node closer than the buffer, among ALL contact elements (not only
     // those on a free face). Then U = k int d dV is the integral over the penetrated part of the
     // whole body and stays continuous when a crack exposes elements next to a loaded contact zone
@@ -992,6 +1206,29 @@ class Driver : public core::ForceTerm {
     if (distributed_) build_halo();
   }
 
+  // Ghost elements: a pair's first element is the one of lower whole-model number, and the
+  // pairs run in the order of those numbers, as in one process (the couples of a node add
+  // their forces in pair order, and a pair's energies are booked by its first element's rank).
+  void order_by_global() {
+    const std::size_t n = pairs_.size();
+    std::vector<std::pair<CandidatePair, CandidatePair>> kp(n);  // (whole-model numbers, numbers here)
+    for (std::size_t q = 0; q < n; ++q) {
+      CandidatePair p = pairs_[q];
+      std::int32_t gi = elem_global(p.i), gj = elem_global(p.j);
+      if (gi > gj) {
+        std::swap(gi, gj);
+        std::swap(p.i, p.j);
+      }
+      kp[q] = {CandidatePair{gi, gj}, p};
+    }
+    std::sort(kp.begin(), kp.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    keys_.resize(n);
+    for (std::size_t q = 0; q < n; ++q) {
+      keys_[q] = kp[q].first;
+      pairs_[q] = kp[q].second;
+    }
+  }
+
   // Separation bounds. Until the next search no node moves more than buffer/2 (moved_ is the
   // largest move since the last one), so no distance between two elements shrinks by more than
   // twice that. A pair whose face-plane separation at the search is s0 (tet_face_separation) is
@@ -1016,10 +1253,12 @@ class Driver : public core::ForceTerm {
     for (std::ptrdiff_t q = 0; q < n; ++q) {
       const double s0 = sep[static_cast<std::size_t>(q)];
       if (s0 > params.buffer) continue;
+      if (ghosts_) keys_[kept] = keys_[static_cast<std::size_t>(q)];
       pairs_[kept++] = pairs_[static_cast<std::size_t>(q)];
       separation_.push_back(s0);
     }
     pairs_.resize(kept);
+    if (ghosts_) keys_.resize(kept);
   }
 
   // Node of slot s: slots 8q..8q+7 are tet pair q's (element i's nodes, then j's), then 4 per
@@ -1029,7 +1268,8 @@ class Driver : public core::ForceTerm {
     if (s < 8 * n_tt) {
       const CandidatePair& p = pairs_[s / 8];
       const std::size_t k = s % 8;
-      return topo.elem_nodes[4 * static_cast<std::size_t>(k < 4 ? p.i : p.j) + (k % 4)];
+      const std::int32_t n = enodes(k < 4 ? p.i : p.j)[k % 4];
+      return n < topo.n_nodes ? n : -1;  // a ghost node: its owner adds the forces on it
     }
     const std::size_t r = (s - 8 * n_tt) / 4, k = (s - 8 * n_tt) % 4;
     return topo.elem_nodes[4 * static_cast<std::size_t>(ppairs_[r].elem) + k];
@@ -1047,7 +1287,10 @@ class Driver : public core::ForceTerm {
     for (std::size_t q = 0; q < nq; ++q) {
       if (!q_touch_[q]) continue;
       const std::size_t first = q < n_tt ? 8 * q : 8 * n_tt + 4 * (q - n_tt), n_slot = q < n_tt ? 8 : 4;
-      for (std::size_t s = first; s < first + n_slot; ++s) scatter_.add(slot_node(s), &slot_force_[3 * s]);
+      for (std::size_t s = first; s < first + n_slot; ++s) {
+        const std::int32_t n = slot_node(s);
+        if (n >= 0) scatter_.add(n, &slot_force_[3 * s]);
+      }
     }
   }
 
@@ -1060,8 +1303,8 @@ class Driver : public core::ForceTerm {
   // the results are the same. A flat element's planes are NaN and reject nothing.
   static constexpr double kPlaneMargin = 1e-9;
   void element_bounds(const double* x) {
-    box_.resize(6 * static_cast<std::size_t>(topo.n_elems));
-    plane_.resize(17 * static_cast<std::size_t>(topo.n_elems));
+    box_.resize(6 * static_cast<std::size_t>(n_all_elems()));
+    plane_.resize(17 * static_cast<std::size_t>(n_all_elems()));
     // only the elements of candidate pairs are read (an MPI rank's: its own and its ghosts)
     const std::vector<std::int32_t>& list = pair_elems_;
     const std::ptrdiff_t na = static_cast<std::ptrdiff_t>(list.size());

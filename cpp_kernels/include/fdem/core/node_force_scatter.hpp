@@ -19,12 +19,16 @@ namespace fdem::core {
 
 class NodeForceScatter {
  public:
-  /// n_slots slots, slot s on node node_of(s): the nodes that have any get a slot in the table.
+  /// n_slots slots, slot s on node node_of(s) (< 0: on no node of this rank, e.g. a ghost
+  /// node): the nodes that have any get a slot in the table.
   /// `extra`: nodes that get a slot whether or not a couple has one (forces set() there).
   template <class NodeOf>
   void build(std::ptrdiff_t n_nodes, std::size_t n_slots, NodeOf node_of, const std::vector<std::int32_t>* extra = nullptr) {
     flag_.assign(static_cast<std::size_t>(n_nodes), 0);  // here: "has a slot"
-    for (std::size_t s = 0; s < n_slots; ++s) flag_[static_cast<std::size_t>(node_of(s))] = 1;
+    for (std::size_t s = 0; s < n_slots; ++s) {
+      const std::int32_t n = node_of(s);
+      if (n >= 0) flag_[static_cast<std::size_t>(n)] = 1;
+    }
     if (extra)
       for (std::int32_t n : *extra) flag_[static_cast<std::size_t>(n)] = 1;
     for (std::int32_t n : exact_nodes_) flag_[static_cast<std::size_t>(n)] = 1;

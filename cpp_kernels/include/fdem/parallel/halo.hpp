@@ -21,14 +21,25 @@ class NodeHalo {
   /// (need[rank()] is ignored); nodes = the global numbers of this model's nodes. Collective:
   /// every owner learns what to send, in the order asked.
   void build(const Communicator& c, const std::vector<std::vector<std::int32_t>>& need, const GlobalIds& nodes) {
-    ranks_.clear();
-    send_.clear();
-    recv_.clear();
-    if (c.serial()) return;
     std::vector<std::vector<std::int32_t>> ask(static_cast<std::size_t>(c.size()));
     for (std::size_t r = 0; r < need.size() && r < ask.size(); ++r)
       if (static_cast<int>(r) != c.rank())
         for (std::int32_t n : need[r]) ask[r].push_back(nodes.global(n));
+    build_named(c, need, ask, nodes);
+  }
+  /// As build, the nodes named by the caller: need[r][k] (this rank's slot, which its model's
+  /// numbering need not hold: a ghost element's node) is rank r's node ask[r][k] (global).
+  void build_named(const Communicator& c, const std::vector<std::vector<std::int32_t>>& need,
+                   std::vector<std::vector<std::int32_t>> ask, const GlobalIds& nodes) {
+    ranks_.clear();
+    send_.clear();
+    recv_.clear();
+    if (c.serial()) return;
+    ask.resize(static_cast<std::size_t>(c.size()));
+    ask[static_cast<std::size_t>(c.rank())].clear();
+    for (std::size_t r = 0; r < ask.size(); ++r)
+      if (static_cast<int>(r) != c.rank() && (r >= need.size() ? 0 : need[r].size()) != ask[r].size())
+        throw std::invalid_argument("halo: one global number per needed node");
     const std::vector<std::vector<std::int32_t>> asked = c.alltoallv(ask);
     for (int r = 0; r < c.size(); ++r) {
       const auto& out = asked[static_cast<std::size_t>(r)];
