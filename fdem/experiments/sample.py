@@ -36,7 +36,7 @@ from fdem.physics.platens import PLATEN
 from fdem.physics.pressure import exterior_triangles
 from fdem.physics.term import Term
 from fdem.physics.wall import CylinderWall
-from fdem.run.driver import RUN, Run, refuse_halo
+from fdem.run.driver import RUN, Run, refuse_own_models
 from fdem.run.stages import Every, Stage
 from fdem.samples import separation
 from fdem.samples.placement import place_in_cylinder
@@ -200,7 +200,7 @@ class Packer:
         self.platens = contact.platens
         k_wall = 8.0 * contact.eps_p / contact.driver.mean_face_height
         wall = CylinderWall(exterior_triangles(model, self.particles), X, self.radius, k_wall)
-        refuse_halo(cfg, "sample")
+        refuse_own_models(cfg, "sample")
         self.run = Run(model, [contact, contact.platens, wall], time={"dt": 0.0, "safety": 0.8},
                        damping={"mass": p["damping"]}, gravity=(0.0, 0.0, -p["gravity"]), threads=cfg["run"]["threads"],
                        name="sample", comm=comm, migrate_every=cfg["run"]["migrate_every"])

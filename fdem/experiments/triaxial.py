@@ -218,7 +218,7 @@ class TriaxialTest:
         sp = cfg["specimen"]
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
         t0 = wallclock.perf_counter()
-        share, ids = self._share(comm)  # ranks that each hold some of the particles (run.halo > 0), else None
+        share, ids = self._share(comm)  # ranks that each hold their own particles (run.rank_model = "own"), else None
         self.share = share
         particles = self.sample.mesh(sp["h"], sp["order"], sp["h_relative"], cap_ratio=sp["cap_ratio"], ids=ids)
         X0 = np.asarray(particles.mesh.geometry.x, dtype=float)
@@ -259,8 +259,8 @@ class TriaxialTest:
         self.engine = Run(model, [cohesive, contact, contact.platens, membrane, mcontact, pressure, self.columns],
                           time=cfg["time"], damping={"mass": t["consolidation_damping"]}, threads=cfg["run"]["threads"],
                           name="triaxial", comm=comm,
-                          # a kept split: no migration searches with run.halo, on any rank count (one process too)
-                          migrate_every=0 if cfg["run"]["halo"] > 0 else cfg["run"]["migrate_every"])
+                          # a kept split: no migration searches with own models, on any rank count (one process too)
+                          migrate_every=0 if cfg["run"]["rank_model"] == "own" else cfg["run"]["migrate_every"])
         self.model, self.particles, self.cohesive = model, particles, cohesive
         held = (int(particles.n_particles), int(model.n_cells))
         self.held = [held] if comm is None else comm.allgather(held)  # what each rank's model holds (particles, cells)
@@ -292,18 +292,17 @@ class TriaxialTest:
         self.out_dir: Path | None = None
 
     def _share(self, comm):
-        """(ParticleShare, ids) when every rank holds only its own particles and those within
-        run.halo of them (fdem.parallel.local_model, docs/parallel.md); (None, None): every rank
-        the whole model."""
-        halo = self.cfg["run"]["halo"]
-        if comm is None or comm.Get_size() < 2 or halo <= 0:
+        """(ParticleShare, ids) when every rank holds only its own particles (run.rank_model =
+        "own": the split of the sample, kept; the contact takes the others' elements as ghost
+        copies, docs/parallel.md); (None, None): every rank the whole model."""
+        if comm is None or comm.Get_size() < 2 or self.cfg["run"]["rank_model"] != "own":
             return None, None
         from fdem.parallel.blocks import ParticleShare
-        from fdem.parallel.local_model import local_particles, particle_boxes, split_sample
+        from fdem.parallel.local_model import split_sample
 
         sp = self.cfg["specimen"]
         owner = split_sample(self.sample, comm.Get_size(), sp["h"], sp["h_relative"])
-        return ParticleShare(owner, comm), local_particles(particle_boxes(self.sample), owner, self.rank, halo)
+        return ParticleShare(owner, comm), np.flatnonzero(owner == self.rank)
 
     # --- the shearing rate ----------------------------------------------------------------------
     def shear_phases(self) -> list[tuple[float, float, float]]:
@@ -591,7 +590,7 @@ class _Columns(Term):
         return {"mass_scaling_quantile": self.test.cfg["specimen"]["mass_scaling_quantile"],
                 "added_mass_fraction": self.test.added_mass, "membrane_confinement_number": self.test.confinement,
                 "started_from": self.test.state.get("started_from"),  # consolidated_start
-                "halo_m": self.test.cfg["run"]["halo"] if self.test.share is not None else 0.0,
+                "rank_model": "own" if self.test.share is not None else "whole",
                 "particles_held_per_rank": [h[0] for h in self.test.held], "cells_held_per_rank": [h[1] for h in self.test.held]}
 
 
@@ -621,8 +620,9 @@ def _command(args) -> int:
         if talk:
             ranks = f", {comm.Get_size()} MPI ranks" if comm.Get_size() > 1 else ""
             if test.share is not None:  # the line above describes rank 0's model
-                ranks += (f" (rank 0's model; each rank holds its own particles and those within run.halo = "
-                          f"{cfg['run']['halo']:g} m: {', '.join(str(h[0]) for h in test.held)} of {len(test.sample)} particles)")
+                ranks += (f" (rank 0's model; each rank holds its own particles, "
+                          f"{', '.join(str(h[0]) for h in test.held)} of {len(test.sample)}, and the others' contact "
+                          f"elements near them as ghost copies)")
             print(f"fdem triaxial: {test.describe()}{ranks}")
             print(f"triaxial: {test.sample_label()}; shearing at {test.eps_dot:.3g} 1/s (I = "
                   f"{inertial_number(test.eps_dot, test.d50, cfg['material']['rho'], cfg['triaxial']['pressure']):.2g}) to "

@@ -70,11 +70,10 @@ RUN = Section({
                            "their current centroids and those whose rank changes migrate with their state; the contact "
                            "searches then, in one process too, so that 1 and N ranks give the same results "
                            "(docs/parallel.md, \"Migration\"); 0 = never", at_least(0)),
-    "halo": Param(0.0, "m", "on MPI ranks: 0 = every rank holds the whole model; > 0 = each rank meshes and holds only "
-                  "its own particles and those whose boxes come within this distance of theirs (the contact buffer plus "
-                  "what neighbours move relative to each other in the run: the split is kept, and a search that finds a "
-                  "particle missing stops the run); fdem triaxial only (docs/parallel.md, \"Distributing the memory\")",
-                  nonnegative),
+    "rank_model": Param("whole", "-", "on MPI ranks, what each rank's model holds: \"whole\" = the whole model (the "
+                        "particles migrate, run.migrate_every); \"own\" = each rank meshes and holds only its own particles, "
+                        "and the other ranks' contact elements near them come as ghost copies at every search (the split "
+                        "is kept); fdem triaxial only (docs/parallel.md, \"Ghost elements\")", one_of("whole", "own")),
 }, doc="Run control.")
 
 LOADING = Section({
@@ -82,11 +81,11 @@ LOADING = Section({
 }, doc="Body forces.")
 
 
-def refuse_halo(cfg: dict, command: str) -> None:
-    """run.halo > 0 is fdem triaxial's (docs/parallel.md): one clear error elsewhere."""
-    if cfg.get("run", {}).get("halo", 0.0) > 0:
-        raise ConfigError(f"{command}: run.halo (ranks that each hold some of the particles) is for fdem triaxial only; "
-                          "set run.halo = 0")
+def refuse_own_models(cfg: dict, command: str) -> None:
+    """run.rank_model = "own" is fdem triaxial's (docs/parallel.md): one clear error elsewhere."""
+    if cfg.get("run", {}).get("rank_model", "whole") != "whole":
+        raise ConfigError(f"{command}: run.rank_model = \"own\" (ranks that each hold their own particles) is for fdem triaxial "
+                          "only; set run.rank_model = \"whole\"")
 
 
 def set_threads(n: int) -> int:
@@ -213,7 +212,7 @@ class Run:
         share: an fdem.parallel.blocks.ParticleShare on comm when `particles` holds some of a
         sample's particles (this rank's own and their halo: fdem.parallel.local_model)."""
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
-        refuse_halo(cfg, name)
+        refuse_own_models(cfg, name)
         particles = particles if particles is not None else meshing.build_particles(cfg["mesh"])
         damping = cfg["damping"]
         coh = cfg.get("cohesive", {"enabled": False})

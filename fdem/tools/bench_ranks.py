@@ -11,7 +11,7 @@ wall time in the advance, the split of it (bulk and node update, each term), its
 contact couples and ghost nodes, what its model holds and its peak resident memory after the
 set-up and at the end (maxrss_setup_MB, maxrss_MB), then the time of a migration of every
 particle to the next rank (docs/parallel.md, "Migration") and of the step after it (not on ranks
-that each hold some of the particles, run.halo > 0: they do not migrate). Rank 0 prints one JSON
+that each hold their own particles, run.rank_model = "own": they do not migrate). Rank 0 prints one JSON
 object.
 """
 
@@ -65,13 +65,13 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
             "contact_search_s": st["t_search"] - st0["t_search"], "contact_narrow_s": st["t_narrow"] - st0["t_narrow"],
             "contact_searches": st["searches"] - st0["searches"], "membrane_contact_searches": ms["searches"] - ms0,
             "membrane_contact": {k: v for k, v in ms.items() if k.startswith(("couples", "touching"))},
-            "ghost_nodes": int(run.contact.driver.n_ghost_nodes),
+            "ghost_nodes": int(run.contact.driver.n_ghost_nodes), "ghost_elements": int(run.contact.driver.n_ghost_elements),
             "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles)}
     # a migration of every particle to the next rank (the worst case; one process: the searches
     # it makes) and the step after it, which searches
     comm.Barrier()
     t2 = wallclock.perf_counter()
-    some = part is not None and part.numbering is not None  # ranks holding some particles (run.halo): no migration
+    some = part is not None and part.numbering is not None  # ranks holding their own particles: no migration
     if part is None:
         run.rebalance()
     elif not some:
@@ -86,7 +86,7 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
     slowest = max(r["wall_s"] for r in ranks)
     return {"ranks": comm.Get_size(), "checkpoint": None if checkpoint is None else str(checkpoint), "time_s": solver.time,
             "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
-            "n_cells": sum(r["cells"] for r in ranks), "n_particles": len(test.sample), "halo_m": test.cfg["run"]["halo"] if test.share is not None else 0.0,
+            "n_cells": sum(r["cells"] for r in ranks), "n_particles": len(test.sample), "rank_model": test.cfg["run"]["rank_model"] if test.share is not None else "whole",
             "steps_per_s": steps / slowest, "per_rank": ranks}
 
 

@@ -95,16 +95,17 @@ def test_two_ranks_give_the_positions_of_one_process_bitwise_and_its_history_wit
     assert energy > 0
 
 
-def test_ranks_that_hold_only_their_own_particles_and_a_halo_run_as_one_process_bitwise(tmp_path, pressed):
-    """Each rank meshes and builds only its particles and those within 3 mm of them
-    (fdem.parallel.local_model: the split made before meshing; Sample.mesh(ids=...);
-    build_breakable_model told the whole model's blocks): the node positions are bitwise those
-    of one process holding every particle, the broken CIEs and couples the same, the energies
-    within 1e-10 (their sums over the ranks)."""
+def test_ranks_that_hold_only_their_own_particles_run_as_one_process_bitwise(tmp_path, pressed):
+    """Each rank meshes and builds only its own particles (fdem.parallel.local_model: the split
+    made before meshing; Sample.mesh(ids=...); build_breakable_model told the whole model's
+    blocks), and its contact takes the other rank's elements near them as ghost copies at every
+    search (contact::Driver::set_ghost_elements): the node positions are bitwise those of one
+    process holding every particle, the broken CIEs and couples the same, the energies within
+    1e-10 (their sums over the ranks)."""
     one, _ = pressed
     local = run_tiny(tmp_path, 2, "press-local", 1500)
     held = local["held"]  # (rank, (particles, cells)) of each rank's model
-    assert held[:, 0].max() < 19 and held[:, 1].sum() < 2 * 3190  # not the whole model on either rank
+    assert held[:, 0].sum() == 19 and held[:, 1].sum() == one["held"][0, 1]  # each rank its own particles, nothing more
     np.testing.assert_array_equal(local["x"], one["x"])
     keys = list(one["keys"])
     assert keys == list(local["keys"])
@@ -116,7 +117,7 @@ def test_ranks_that_hold_only_their_own_particles_and_a_halo_run_as_one_process_
     scale[col["energy_residual"]] = 1.0
     worst = (np.abs(h2 - h1) / scale).max(axis=0)
     assert worst.max() < 1e-10, {k: w for k, w in zip(keys, worst) if w >= 1e-10}
-    assert local["ghosts"][0] > 0
+    assert local["ghosts"][0] > 0 and local["ghosts"][1] > 0  # rank 0 reads ghost nodes of ghost elements
     assert "their migration is not done yet" in str(local["refused"])  # one message, not a wrong state
 
 
@@ -133,36 +134,6 @@ def test_ranks_holding_some_particles_estimate_the_time_step_of_one_process_bitw
     for k in ("contact_touching", "contact_pairs", "broken_cie"):
         np.testing.assert_array_equal(local["history"][:, col[k]], one["history"][:, col[k]], err_msg=k)
     assert one["history"][-1, col["contact_touching"]] > 100
-
-
-def test_a_halo_that_misses_particles_a_rank_comes_near_stops_the_run_with_one_message(tmp_path):
-    """Without a halo a rank's model lacks particles within the search buffer of its own: the
-    search that finds one stops the job (MPI_Abort, exit 2) naming the problem."""
-    p = mpirun(2, SCRIPT, tmp_path / "thin.npz", "press-local-thin", 300, cwd=tmp_path)
-    assert p.returncode != 0 and not (tmp_path / "thin.npz").exists()
-    assert "its halo is too small" in p.stdout + p.stderr
-
-
-def test_every_couple_of_a_rank_involves_only_particles_of_its_halo(pressed):
-    """The particles a rank's model will hold (fdem.parallel.local_model): its own, and those
-    whose boxes come within a margin of its own ones'. In the tiny press every couple of a rank's
-    element with another particle's lies within that halo of the packed sample's boxes, at the
-    margin of the contact buffer plus twice the largest displacement of the run."""
-    from fdem.parallel.local_model import local_particles, particle_boxes
-    from fdem.samples import sample as sample_mod
-
-    _, two = pressed
-    boxes = particle_boxes(sample_mod.load(Path(__file__).resolve().parents[1] / "data" / "tiny_sample"))
-    partners, owner = two["partners"], two["owner"]
-    margin = float(two["buffer"][0] + 2.0 * two["moved"][0])
-    assert len(partners) > 50 and set(partners[:, 0]) == {0, 1}  # couples across particles on both ranks
-    assert np.any(owner[partners[:, 1]] != owner[partners[:, 2]])  # and across the ranks
-    for r in (0, 1):
-        rows = partners[partners[:, 0] == r]
-        assert set(rows[:, 2]) <= set(local_particles(boxes, owner, r, margin).tolist())
-    p, q = boxes[partners[:, 1]], boxes[partners[:, 2]]
-    gap = np.maximum(np.maximum(q[:, :3] - p[:, 3:], p[:, :3] - q[:, 3:]), 0.0).max()
-    assert gap <= margin
 
 
 def test_contact_forces_across_the_rank_boundary_are_equal_and_opposite(tmp_path):
@@ -349,14 +320,14 @@ def test_a_triaxial_test_on_two_ranks_killed_in_the_shearing_and_resumed_writes_
     assert s1["migrations"] >= 1 and s2["migrations"] == s1["migrations"]
 
 
-LOCAL = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=0", "run.halo=3e-3"]
+LOCAL = ["cohesive.ft_mean=1e6", "cohesive.GIc=1", "cohesive.GIIc=5", "run.migrate_every=0", 'run.rank_model="own"']
 
 
 @pytest.fixture(scope="module")
 def local_triaxial_runs(tmp_path_factory):
     """The short triaxial test with weak grains in one process and on 2 ranks that each mesh
-    and hold only their own particles and those within 3 mm of them (run.halo; one process
-    holds them all whatever run.halo): the run folders tx1, tx2."""
+    and hold only their own particles (run.rank_model = "own"; one process holds them all
+    whatever run.rank_model): the run folders tx1, tx2."""
     tmp = tmp_path_factory.mktemp("local_triaxial")
     for n in (1, 2):
         p = mpirun(n, TRIAXIAL, tmp / f"tx{n}", *LOCAL, cwd=tmp)
@@ -364,9 +335,10 @@ def local_triaxial_runs(tmp_path_factory):
     return tmp
 
 
-def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows_one_process_bitwise(local_triaxial_runs):
+def test_a_triaxial_test_on_ranks_holding_only_their_own_particles_follows_one_process_bitwise(local_triaxial_runs):
     """The membrane, its pressure and the platens on every rank; each rank's model its own
-    particles and a halo (fewer than the 19), numbered as the whole model by global numbers.
+    particles only, numbered as the whole model by global numbers; the other rank's contact
+    elements near them come as ghost copies at every search (contact::Driver::set_ghost_elements).
     Consolidation and shearing to 0.2 % with over a hundred CIEs broken: the node positions and
     broken CIEs at the snapshots are bitwise those of one process, so are the stresses, strains
     and counts of every history row; the sums over the ranks (energies) within 1e-10; the
@@ -385,10 +357,10 @@ def test_a_triaxial_test_on_ranks_holding_their_own_particles_and_a_halo_follows
         np.testing.assert_array_equal(b["broken"], a["broken"])
     s1 = json.loads((tmp / "tx1" / "summary.json").read_text())
     s2 = json.loads((tmp / "tx2" / "summary.json").read_text())
-    assert s1["particles_held_per_rank"] == [19] and s1["halo_m"] == 0.0 and s2["halo_m"] == 3e-3
+    assert s1["particles_held_per_rank"] == [19] and s1["rank_model"] == "whole" and s2["rank_model"] == "own"
     held = s2["particles_held_per_rank"]
-    assert len(held) == 2 and max(held) < 19 and sum(held) > 19, held  # a halo, not the whole model
-    assert sum(s2["cells_held_per_rank"]) > s1["cells_held_per_rank"][0] > max(s2["cells_held_per_rank"])
+    assert len(held) == 2 and min(held) > 0 and sum(held) == 19, held  # each its own particles, no halo
+    assert sum(s2["cells_held_per_rank"]) == s1["cells_held_per_rank"][0]
     for k in ("n_cells", "n_nodes", "n_particles"):  # the whole model's, not rank 0's
         assert s2[k] == s1[k], k
     assert s2["q_peak_Pa"] == s1["q_peak_Pa"] and s2["shear_band"] == s1["shear_band"]
