@@ -184,7 +184,7 @@ class ParticleBlocks:
 
 class ParticleShare:
     """How a sample's particles are shared over the ranks when each rank builds a model of some
-    of them (its own and their halo): the rank that owns each particle, and the gather of
+    of them (its own): the rank that owns each particle, and the gather of
     per-particle facts from their owners (build_breakable_model's `gather`). Without comm: one
     process, which owns every particle."""
 

@@ -82,8 +82,8 @@ class Partition:
         self.owner = np.ascontiguousarray(owner, dtype=np.int32)
         if len(self.owner) and (self.owner.min() < 0 or self.owner.max() >= self.size):
             raise ConfigError(f"partition: particle ranks must lie in 0..{self.size - 1}")
-        # the rank's model, when the ranks' models each hold some of the particles (their own and
-        # a halo: fdem.parallel.blocks.LocalNumbering; kept also on a rank that happens to hold all,
+        # the rank's model, when the ranks' models each hold their own particles
+        # (fdem.parallel.blocks.LocalNumbering; kept also on a rank that happens to hold all,
         # so that every rank takes the same paths); None: every rank holds the whole model
         self.numbering = numbering
         ids = self.numbering.ids if self.numbering is not None else np.arange(len(self.owner))

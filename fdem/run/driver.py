@@ -140,7 +140,7 @@ class Run:
         time = {**TIME.defaults(), **time}  # a partial section takes the defaults for the rest
         self.solver = bulk_mod.make_solver(model, 0.0, extra=self.terms[1:])
         numbering = getattr(model, "numbering", None)
-        # the ranks' models each hold some of the particles (their own and a halo), as every rank was told
+        # the ranks' models each hold some of the particles (their own), as every rank was told
         some = numbering is not None and numbering.share is not None
         if not some:  # the whole model's step, the same on every rank (a rank's model of some particles: below, from the ranks')
             self.step_estimate = time_step.estimate(model, self.terms[1:], self.solver, time["step_estimate"])
@@ -154,7 +154,7 @@ class Run:
         self.migrations = 0  # migrations of the run (a resumed run: since it began; checkpointed)
         if some and (comm is None or comm.Get_size() < 2):
             raise ConfigError("run: the model holds some of the particles; it runs on the MPI ranks that hold the others")
-        if some:  # such runs keep their first split: the halo covers the run's moves (a search that finds otherwise stops it)
+        if some:  # such runs keep their first split (their particles' migration is not done)
             self.migrate_every = 0
         if comm is not None and comm.Get_size() > 1:  # the particles over the ranks of comm
             from fdem.parallel.partition import Partition
@@ -210,7 +210,7 @@ class Run:
         cohesive.enabled), contact and platens (contact.enabled), node sets (boundary), gravity.
         comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel).
         share: an fdem.parallel.blocks.ParticleShare on comm when `particles` holds some of a
-        sample's particles (this rank's own and their halo: fdem.parallel.local_model)."""
+        sample's particles (this rank's own: fdem.parallel.local_model)."""
         set_threads(cfg["run"]["threads"])  # the set-up's own loops use the run's threads too
         refuse_own_models(cfg, name)
         particles = particles if particles is not None else meshing.build_particles(cfg["mesh"])
