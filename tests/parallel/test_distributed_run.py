@@ -121,6 +121,18 @@ def test_ranks_that_hold_only_their_own_particles_run_as_one_process_bitwise(tmp
     assert "their migration is not done yet" in str(local["refused"])  # one message, not a wrong state
 
 
+def test_ranks_that_hold_only_their_own_particles_with_ten_node_tets_run_as_one_process_bitwise(tmp_path):
+    """The same with ten-node tets, whose contact elements are their 8 sub-tets (the ghost
+    elements too): node positions bitwise, couples listed and touching equal."""
+    one, local = run_tiny(tmp_path, 1, "press-p2", 1000), run_tiny(tmp_path, 2, "press-local-p2", 1000)
+    assert local["held"][:, 1].sum() == one["held"][0, 1] and local["ghosts"][1] > 0
+    np.testing.assert_array_equal(local["x"], one["x"])
+    col = {k: i for i, k in enumerate(one["keys"])}
+    for k in ("contact_touching", "contact_pairs", "broken_cie"):
+        np.testing.assert_array_equal(local["history"][:, col[k]], one["history"][:, col[k]], err_msg=k)
+    assert one["history"][-1, col["contact_touching"]] > 1000
+
+
 def test_ranks_holding_some_particles_estimate_the_time_step_of_one_process_bitwise(tmp_path):
     """Only particles 1, 11 and 12 breakable (the others merged: continuous inside; one rank's
     model holds none of the three, so it has no CIE) and time.dt = 0: the Lanczos estimate runs

@@ -19,6 +19,7 @@ sets     pressed by prescribed node sets instead of platens (`[boundary]`: the n
 press-local  as press, each rank holding only its own particles (fdem.parallel.local_model: split
          before meshing, each rank meshing its part; the other rank's contact elements near them
          come as ghost copies at every search)
+press-p2, press-local-p2  press, and press-local, with ten-node tets (contact on their 8 sub-tets)
 press-some, press-local-some  press, and press-local, with only particles 1, 11 and 12 breakable
          (particles of no CIE merged: a continuous layout inside them; a rank's model may hold no
          CIE) and the time step estimated (time.dt = 0: the Lanczos estimate over the ranks)
@@ -46,8 +47,8 @@ from fdem.samples import sample as sample_mod
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "tiny_sample"
 
 
-def build(mode: str, comm, own: bool = False, extra: tuple = ()) -> Run:
-    sets = ["mesh.order=1", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
+def build(mode: str, comm, own: bool = False, extra: tuple = (), order: int = 1) -> Run:
+    sets = [f"mesh.order={order}", "contact.enabled=true", "cohesive.ft_mean=0.1e6", "cohesive.ft_cov=0.3", "cohesive.GIc=1",
             "cohesive.GIIc=5", "time.dt=1.5e-8", "run.threads=1", "output.field_interval=-1", *extra]
     if mode == "press":
         sets.append("loading.gravity=[0, 0, -2e5]")
@@ -68,9 +69,9 @@ def build(mode: str, comm, own: bool = False, extra: tuple = ()) -> Run:
 
         owner = split_sample(sample, comm.Get_size(), 0.5, h_relative=True)
         ids = np.flatnonzero(owner == comm.Get_rank())
-        particles = sample.mesh(0.5, order=1, h_relative=True, ids=ids)
+        particles = sample.mesh(0.5, order=order, h_relative=True, ids=ids)
         return Run.from_config(cfg, particles=particles, name="tiny", comm=comm, share=ParticleShare(owner, comm))
-    particles = sample.mesh(0.5, order=1, h_relative=True)
+    particles = sample.mesh(0.5, order=order, h_relative=True)
     return Run.from_config(cfg, particles=particles, name="tiny", comm=comm)
 
 
@@ -116,8 +117,8 @@ def main(out: str, mode: str, steps: int) -> None:
         return restart(out, steps, comm, migrated=mode == "restart-migrated")
     own = mode.startswith("press-local")
     # "-some": 3 breakable particles of the 19 (a rank's model may hold none), the step estimated (time.dt = 0)
-    extra = ('cohesive.breakable="1,11,12"', "time.dt=0") if mode.endswith("-some") else ()
-    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, own, extra)
+    extra = ('cohesive.breakable="1,11,12"', "time.dt=0") if mode.endswith("-some") else ("time.dt=9e-9",) if mode.endswith("-p2") else ()
+    run = build("press" if mode.startswith(("migrate", "press")) else mode, comm, own, extra, order=2 if mode.endswith("-p2") else 1)
     owners = []
     if mode == "migrate-renumbered" and run.partition is not None:
         d = run.contact.driver
