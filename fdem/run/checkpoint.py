@@ -26,9 +26,10 @@ import numpy as np
 from fdem.errors import ConfigError
 
 # The layout of the C++ archives: raised whenever a term's save/load changes (2: the contact's
-# entry-check statistics; 3: both contacts' per-couple distance bounds), so that an older
+# entry-check statistics; 3: both contacts' per-couple distance bounds; 4: the contact's ghost
+# elements on MPI ranks), so that an older
 # checkpoint is refused by name instead of misread.
-FORMAT = "fdem-checkpoint-3"
+FORMAT = "fdem-checkpoint-4"
 
 
 def config_digest(config_text: str) -> str:

@@ -121,6 +121,19 @@ def test_ranks_that_hold_only_their_own_particles_run_as_one_process_bitwise(tmp
     assert "their migration is not done yet" in str(local["refused"])  # one message, not a wrong state
 
 
+def test_three_ranks_holding_their_own_particles_take_ghosts_from_two_others_and_follow_one_process_bitwise(tmp_path, pressed):
+    """Three ranks (oversubscribed): a rank's ghost elements come from two senders, appended in
+    rank order, and its couples are still sorted by whole-model numbers as in one process."""
+    one, _ = pressed
+    three = run_tiny(tmp_path, 3, "press-local", 1500)
+    held = three["held"]
+    assert len(held) == 3 and held[:, 0].sum() == 19 and held[:, 1].sum() == one["held"][0, 1]
+    np.testing.assert_array_equal(three["x"], one["x"])
+    col = {k: i for i, k in enumerate(one["keys"])}
+    for k in ("broken_cie", "contact_touching", "contact_pairs", "platen_top_normal_force_N"):
+        np.testing.assert_array_equal(three["history"][:, col[k]], one["history"][:, col[k]], err_msg=k)
+
+
 def test_ranks_that_hold_only_their_own_particles_with_ten_node_tets_run_as_one_process_bitwise(tmp_path):
     """The same with ten-node tets, whose contact elements are their 8 sub-tets (the ghost
     elements too): node positions bitwise, couples listed and touching equal."""

@@ -146,16 +146,6 @@ def main(out: str, mode: str, steps: int) -> None:
     run.run(Path(out).with_suffix(".dir"), [Stage("run", steps=steps)], history_every=max(steps // 10, 1), field_every=0,
             observers=[lambda r, row: rows.append(row), observe], progress=False)
     x = run.positions()
-    # (rank, own particle, other particle) of every couple of a rank's own element with one of another particle
-    partners = np.zeros((0, 3), dtype=np.int64)
-    if run.partition is not None and run.partition.numbering is None:  # the whole model's element numbers
-        pc = np.asarray(particles.particle_of_cell)
-        per_cell = 1 if run.model.layout.degree == 1 else 8  # P2: 8 sub-tets per cell
-        pq = particles.ids[pc[run.contact.driver.pairs() // per_cell]]  # the sample's particle numbers
-        own = run.partition.owner[pq] == run.partition.rank
-        rows_pq = np.concatenate([pq[own[:, 0]], pq[own[:, 1] & ~own[:, 0]][:, ::-1]])
-        rows_pq = rows_pq[rows_pq[:, 0] != rows_pq[:, 1]]
-        partners = np.concatenate([np.column_stack([np.full(len(r), k), r]) for k, r in enumerate(comm.allgather(rows_pq))])
     held = np.array(comm.allgather((run.particles.n_particles, run.model.n_cells)))  # what each rank's model holds
     refused = ""
     if mode == "press-local":  # such a run cannot migrate yet: one message
@@ -165,15 +155,12 @@ def main(out: str, mode: str, steps: int) -> None:
             run.migrate(next_rank(run))
         except ConfigError as e:
             refused = str(e)
-    mine = run.partition.owned_nodes if run.partition is not None else slice(None)
-    moved = comm.allreduce(float(np.linalg.norm(run.solver.x - run.model.layout.X, axis=1)[mine].max()), op=MPI.MAX)
     if comm.Get_rank() == 0:
         keys = sorted(rows[0])
         np.savez(out, keys=np.array(keys), dt=np.array([run.dt]), omega2=np.array([run.step_estimate.omega2]), history=np.array([[float(r[k]) for k in keys] for r in rows]), x=x,
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes, run.contact.driver.n_ghost_elements]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
-                 migrations=np.array([run.migrations]), partners=partners, buffer=np.array([run.contact.buffer]),
-                 moved=np.array([moved]), held=held, refused=np.array(refused),
+                 migrations=np.array([run.migrations]), held=held, refused=np.array(refused),
                  owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
 
 

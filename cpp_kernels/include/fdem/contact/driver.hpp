@@ -143,7 +143,8 @@ class Driver : public core::ForceTerm {
   /// Distributes the contact over the ranks of c (docs/parallel.md): particle_owner[p] = the
   /// rank of particle p (n_particles of them), cie_global[k] = the topology CIE of this rank's
   /// cohesive CIE k (its own particles' CIEs, increasing; attach_cohesive then takes those).
-  /// Every rank keeps the whole topology; it computes the couples with an element of its own
+  /// Every rank keeps its model's topology (the whole one, or its own particles' with
+  /// set_ghost_elements); it computes the couples with an element of its own
   /// and books their energies once (the couple's first element's rank). From then on update()
   /// is collective. A one-rank communicator changes nothing.
   /// cie_place[k] (topology CIE k; nullptr: the whole model's CIEs, each rank's in increasing
@@ -190,7 +191,7 @@ class Driver : public core::ForceTerm {
   /// keeps those with an element of its own, a couple computed on two ranks once (the springs
   /// are alike). The next update's search carries their springs over as after any search.
   void merge_couples(const std::vector<std::vector<std::uint8_t>>& parts) {
-    if (ghosts_) {  // no migration (repartition): only a search at the next update, the couples kept (Term.resplit)
+    if (ghosts_) {  // no migration of such models (repartition refuses): a search at the next update, the couples kept
       separation_.clear();
       dirty_ = true;
       return;
@@ -294,6 +295,7 @@ class Driver : public core::ForceTerm {
   /// process, in its order (sorted by whole-model element numbers). After set_partition.
   void set_ghost_elements(bool on) {
     if (on && !distributed_) throw std::logic_error("contact: set_ghost_elements before set_partition");
+    if (stats.searches > 0) throw std::logic_error("contact: set_ghost_elements after a search (the couples would refer to other elements)");
     ghosts_ = on;
     en_ext_.assign(topo.elem_nodes.begin(), topo.elem_nodes.end());
     ghost_elem_global_.clear();
@@ -363,7 +365,8 @@ class Driver : public core::ForceTerm {
     if (distributed_) {
       // one decision for all ranks: any rank's reason, the largest move of any rank's nodes
       // the ghost nodes are this term's to write: the solver does not advance another rank's
-      // nodes (set_owned_nodes), so their slots in its state carry the owners' values
+      // nodes (set_owned_nodes), so their slots in its state carry the owners' values (with
+      // ghost elements they are in xe_ and ve_ instead)
       double* xw = const_cast<double*>(x);
       double* vw = const_cast<double*>(v);
       double d[2] = {search ? 1.0 : 0.0, bp_.max_displacement(x)};
@@ -571,6 +574,12 @@ class Driver : public core::ForceTerm {
         if (en_ext_.size() != 4 * ne || kface_.size() != ne || amax_.size() != ne || elem_owner_.size() != ne || gx.size() != 3 * ng ||
             gv.size() != 3 * ng || keys_.size() != pairs_.size() || pair_kt_.size() != pairs_.size() || pair_booked_.size() != pairs_.size())
           throw std::invalid_argument("contact: the checkpoint's ghost elements do not match its pairs");
+        const std::int32_t n_all = static_cast<std::int32_t>(static_cast<std::size_t>(topo.n_nodes) + ng);
+        bool ok = std::equal(topo.elem_nodes.begin(), topo.elem_nodes.end(), en_ext_.begin());
+        for (std::size_t k = topo.elem_nodes.size(); k < en_ext_.size() && ok; ++k) ok = en_ext_[k] >= topo.n_nodes && en_ext_[k] < n_all;
+        for (const CandidatePair& p : pairs_) ok = ok && p.i >= 0 && p.j >= 0 && static_cast<std::size_t>(p.i) < ne && static_cast<std::size_t>(p.j) < ne;
+        for (std::int32_t r : elem_owner_) ok = ok && r >= 0 && r < comm_.size();
+        if (!ok) throw std::invalid_argument("contact: the checkpoint's ghost elements are not of this model");
         xe_.resize(3 * static_cast<std::size_t>(topo.n_nodes));
         ve_.resize(3 * static_cast<std::size_t>(topo.n_nodes));
         xe_.insert(xe_.end(), gx.begin(), gx.end());
@@ -679,8 +688,12 @@ class Driver : public core::ForceTerm {
  private:
   struct ElementExclusion {
     const Topology* t;
-    // a ghost element (set_ghost_elements: ids from topo.n_elems on) is another particle's: never excluded
-    bool operator()(std::int32_t i, std::int32_t j) const { return i < t->n_elems && j < t->n_elems && t->elements_excluded(i, j); }
+    // a ghost element (set_ghost_elements: ids from topo.n_elems on) is another rank's: never
+    // excluded with this rank's, and two ghosts are not this rank's couple
+    bool operator()(std::int32_t i, std::int32_t j) const {
+      if (i >= t->n_elems || j >= t->n_elems) return i >= t->n_elems && j >= t->n_elems;
+      return t->elements_excluded(i, j);
+    }
   };
 
   BroadPhase bp_;
@@ -825,9 +838,11 @@ class Driver : public core::ForceTerm {
       if (booked(static_cast<std::size_t>(i))) s += a[i];
     return s;
   }
-  // Before a search: the CIE flags of every rank, then from every other rank the current nodes
-  // of its elements that come within the buffer of the box of this rank's own (the only ones a
-  // couple of this rank can involve; search_elements looks at no other).
+  // Before a search: the CIE flags of every rank (not with ghost elements: a model of own
+  // particles holds only its own CIEs), then from every other rank the current nodes of its
+  // elements that come within the buffer of the box of this rank's own (the only ones a couple
+  // of this rank can involve; search_elements looks at no other), or those elements themselves
+  // as ghosts (exchange_ghosts).
   void refresh_remote(double* x, double* v, const std::uint8_t* removed, std::ptrdiff_t n_removed, const std::uint8_t* softened) {
     const int me = comm_.rank(), size = comm_.size();
     // the other ranks' CIE flags: a model of its own particles (ghost elements) holds none of theirs
@@ -890,7 +905,7 @@ class Driver : public core::ForceTerm {
     const std::vector<double> boxes = comm_.allgatherv(std::vector<double>(own_box_, own_box_ + 6));
     const std::vector<double> pboxes = comm_.allgatherv(pbox, &nbox);
     if (ghosts_) {
-      receive_ghosts(x, v, boxes, pboxes, nbox);
+      exchange_ghosts(x, v, boxes, pboxes, nbox);
       return;
     }
     std::vector<std::vector<std::int32_t>> ids(static_cast<std::size_t>(size));
@@ -950,7 +965,7 @@ class Driver : public core::ForceTerm {
   // their nodes' x and v once per rank. From every other rank, in rank order, the same: the
   // ghost tables are made anew (ghost nodes numbered from topo.n_nodes, elements from
   // topo.n_elems, in the order received: deterministic).
-  void receive_ghosts(const double* x, const double* v, const std::vector<double>& boxes, const std::vector<double>& pboxes,
+  void exchange_ghosts(const double* x, const double* v, const std::vector<double>& boxes, const std::vector<double>& pboxes,
                       const std::vector<int>& nbox) {
     const int me = comm_.rank(), size = comm_.size();
     const std::size_t S = static_cast<std::size_t>(size);
@@ -1002,6 +1017,10 @@ class Driver : public core::ForceTerm {
     xe_.resize(3 * nn);
     ve_.resize(3 * nn);
     std::unordered_map<std::int32_t, std::int32_t> slot;  // ghost node: whole-model number -> number here
+    std::size_t n_in = 0, e_in = 0;
+    for (int r = 0; r < size; ++r) n_in += in_nids[static_cast<std::size_t>(r)].size(), e_in += in_eids[static_cast<std::size_t>(r)].size() / 5;
+    const std::size_t i32 = static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max());
+    if (n_in > i32 - nn || e_in > i32 - ne) throw std::runtime_error("contact: too many ghost nodes or elements for 32-bit ids");
     for (int r = 0; r < size; ++r) {
       if (r == me) continue;
       const auto& ni = in_nids[static_cast<std::size_t>(r)];
@@ -1016,6 +1035,7 @@ class Driver : public core::ForceTerm {
     for (int r = 0; r < size; ++r) {
       if (r == me) continue;
       const auto& ei = in_eids[static_cast<std::size_t>(r)];
+      if (ei.size() % 5 != 0) throw std::runtime_error("contact: rank " + std::to_string(r) + " sent malformed ghost records");
       const std::size_t n_e = ei.size() / 5;
       const double* b = in_vals_check(in_evals[static_cast<std::size_t>(r)], 2 * n_e, r);
       for (std::size_t k = 0; k < n_e; ++k) {
@@ -1030,8 +1050,6 @@ class Driver : public core::ForceTerm {
         elem_owner_.push_back(r);
       }
     }
-    if (ghost_elem_global_.size() > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) - ne)
-      throw std::runtime_error("contact: too many ghost elements for 32-bit ids");
   }
   const double* in_vals_check(const std::vector<double>& vals, std::size_t expect, int r) const {
     if (vals.size() != expect) throw std::runtime_error("contact: rank " + std::to_string(r) + " sent malformed ghost records");
@@ -1050,9 +1068,12 @@ class Driver : public core::ForceTerm {
     elem_box(x, e, a);
     return boxes_near(a, B);
   }
+  // Within the buffer, padded by a millionth of it: what is sent to another rank must cover every
+  // pair the broad phase lists there (its inflated-box test rounds otherwise); more is harmless.
   bool boxes_near(const double* a, const double* B) const {
+    const double pad = params.buffer * (1.0 + 1e-6);
     bool near = true;
-    for (int d = 0; d < 3; ++d) near = near && a[d] <= B[3 + d] + params.buffer && a[3 + d] >= B[d] - params.buffer;
+    for (int d = 0; d < 3; ++d) near = near && a[d] <= B[3 + d] + pad && a[3 + d] >= B[d] - pad;
     return near;
   }
   std::int32_t particle_of(std::int32_t e) const { return topo.particle[static_cast<std::size_t>(topo.cell_of(e))]; }
