@@ -176,6 +176,7 @@ class Packer:
 
     def __init__(self, cfg: dict, hulls, packing, log=print, comm=None):
         """comm: an mpi4py communicator of several ranks to split the particles over (fdem.parallel)."""
+        refuse_own_models(cfg, "sample")  # before the meshing
         self.cfg, self.log = cfg, log
         s, p = cfg["sample"], cfg["packing"]
         self.hulls = hulls
@@ -200,7 +201,6 @@ class Packer:
         self.platens = contact.platens
         k_wall = 8.0 * contact.eps_p / contact.driver.mean_face_height
         wall = CylinderWall(exterior_triangles(model, self.particles), X, self.radius, k_wall)
-        refuse_own_models(cfg, "sample")
         self.run = Run(model, [contact, contact.platens, wall], time={"dt": 0.0, "safety": 0.8},
                        damping={"mass": p["damping"]}, gravity=(0.0, 0.0, -p["gravity"]), threads=cfg["run"]["threads"],
                        name="sample", comm=comm, migrate_every=cfg["run"]["migrate_every"])

@@ -31,6 +31,8 @@ def run_cli(tmp_path, *args):
     ("loading.gravity=[0,0,nan]", "loading.gravity"),
     ("boundary.top.select=middle", "boundary.top.select must be one of"),
     ("time.dt=-1e-7", "time.dt must be >= 0"),
+    ('run.rank_model="own"', 'elastic: run.rank_model = "own" (ranks that each hold their own particles) is for fdem triaxial only'),
+    ('run.rank_model="halo"', "run.rank_model must be 'whole' or 'own', got 'halo'"),
 ])
 def test_bad_setting_gives_one_clear_error(tmp_path, capsys, setting, message):
     code, out = run_cli(tmp_path, "--set", setting)
