@@ -911,24 +911,12 @@ class Driver : public core::ForceTerm {
     std::vector<std::vector<std::int32_t>> ids(static_cast<std::size_t>(size));
     std::vector<std::vector<double>> vals(static_cast<std::size_t>(size));
     std::vector<std::int32_t> mark(static_cast<std::size_t>(topo.n_nodes), 0);  // r + 1: listed for rank r
-    std::size_t first_box = 0;
+    const std::vector<std::vector<std::int32_t>> send = elements_near_ranks(x, boxes, pboxes, nbox);
     for (int r = 0; r < size; ++r) {
-      const std::size_t n_r = static_cast<std::size_t>(nbox[static_cast<std::size_t>(r)]) / 6;
-      const double* P = pboxes.data() + first_box;
-      first_box += 6 * n_r;
-      if (r == me) continue;
-      const double* B = &boxes[6 * static_cast<std::size_t>(r)];
       std::vector<std::int32_t>& out = ids[static_cast<std::size_t>(r)];
-      for (std::int32_t e : topo.active) {
-        if (!owned(e)) continue;
-        double a[6];
-        elem_box(x, e, a);
-        if (!boxes_near(a, B)) continue;
-        bool near = false;
-        for (std::size_t k = 0; k < n_r && !near; ++k) near = boxes_near(a, P + 6 * k);
-        if (!near) continue;
+      for (std::int32_t e : send[static_cast<std::size_t>(r)]) {
         for (int k = 0; k < 4; ++k) {
-            const std::int32_t n = topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)];
+          const std::int32_t n = topo.elem_nodes[4 * static_cast<std::size_t>(e) + static_cast<std::size_t>(k)];
           if (mark[static_cast<std::size_t>(n)] != r + 1) {
             mark[static_cast<std::size_t>(n)] = r + 1;
             out.push_back(n);
@@ -959,6 +947,32 @@ class Driver : public core::ForceTerm {
       }
     }
   }
+  // For every other rank r (boxes: every rank's box; pboxes, nbox: its particles' boxes, 6
+  // doubles each, gathered in rank order), this rank's active elements within the buffer of r's
+  // box and of one of r's particles' boxes, in the order of topo.active; none for this rank.
+  std::vector<std::vector<std::int32_t>> elements_near_ranks(const double* x, const std::vector<double>& boxes, const std::vector<double>& pboxes,
+                                                             const std::vector<int>& nbox) const {
+    const int me = comm_.rank(), size = comm_.size();
+    std::vector<std::vector<std::int32_t>> out(static_cast<std::size_t>(size));
+    std::size_t first_box = 0;
+    for (int r = 0; r < size; ++r) {
+      const std::size_t n_r = static_cast<std::size_t>(nbox[static_cast<std::size_t>(r)]) / 6;
+      const double* P = pboxes.data() + first_box;
+      first_box += 6 * n_r;
+      if (r == me) continue;
+      const double* B = &boxes[6 * static_cast<std::size_t>(r)];
+      for (std::int32_t e : topo.active) {
+        if (!owned(e)) continue;
+        double a[6];
+        elem_box(x, e, a);
+        if (!boxes_near(a, B)) continue;
+        bool near = false;
+        for (std::size_t k = 0; k < n_r && !near; ++k) near = boxes_near(a, P + 6 * k);
+        if (near) out[static_cast<std::size_t>(r)].push_back(e);
+      }
+    }
+    return out;
+  }
   // Ghost elements (set_ghost_elements): to every other rank r, this rank's active elements
   // within the buffer of r's box and of one of r's particles' boxes (as refresh_remote's nodes),
   // each with its whole-model number, its nodes' numbers, its face stiffness and largest face;
@@ -972,22 +986,10 @@ class Driver : public core::ForceTerm {
     std::vector<std::vector<std::int32_t>> eids(S), nids(S);
     std::vector<std::vector<double>> evals(S), nvals(S);
     std::vector<std::int32_t> mark(static_cast<std::size_t>(topo.n_nodes), 0);  // r + 1: listed for rank r
-    std::size_t first_box = 0;
+    const std::vector<std::vector<std::int32_t>> send = elements_near_ranks(x, boxes, pboxes, nbox);
     for (int r = 0; r < size; ++r) {
-      const std::size_t n_r = static_cast<std::size_t>(nbox[static_cast<std::size_t>(r)]) / 6;
-      const double* P = pboxes.data() + first_box;
-      first_box += 6 * n_r;
-      if (r == me) continue;
-      const double* B = &boxes[6 * static_cast<std::size_t>(r)];
       const std::size_t R = static_cast<std::size_t>(r);
-      for (std::int32_t e : topo.active) {
-        if (!owned(e)) continue;
-        double a[6];
-        elem_box(x, e, a);
-        if (!boxes_near(a, B)) continue;
-        bool near = false;
-        for (std::size_t k = 0; k < n_r && !near; ++k) near = boxes_near(a, P + 6 * k);
-        if (!near) continue;
+      for (std::int32_t e : send[R]) {
         eids[R].push_back(elem_ids_.global(e));
         const std::int32_t* en = &topo.elem_nodes[4 * static_cast<std::size_t>(e)];
         for (int k = 0; k < 4; ++k) {
