@@ -191,11 +191,7 @@ class Driver : public core::ForceTerm {
   /// keeps those with an element of its own, a couple computed on two ranks once (the springs
   /// are alike). The next update's search carries their springs over as after any search.
   void merge_couples(const std::vector<std::vector<std::uint8_t>>& parts) {
-    if (ghosts_) {  // no migration of such models (repartition refuses): a search at the next update, the couples kept
-      separation_.clear();
-      dirty_ = true;
-      return;
-    }
+    if (ghosts_) throw std::logic_error("contact: no migration with ghost elements (each rank's model holds its own particles)");
     std::vector<std::pair<CandidatePair, FrictionState>> tt;
     std::vector<std::pair<PlatenPair, FrictionState>> tp;
     for (const auto& bytes : parts) {
@@ -303,11 +299,9 @@ class Driver : public core::ForceTerm {
     xe_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);
     ve_.assign(3 * static_cast<std::size_t>(topo.n_nodes), 0.0);
     kface_.resize(static_cast<std::size_t>(topo.n_elems));
-    amax_.resize(static_cast<std::size_t>(topo.n_elems));
     elem_owner_.resize(static_cast<std::size_t>(topo.n_elems));
     dirty_ = true;
   }
-  bool ghost_elements() const { return ghosts_; }
   std::size_t n_ghost_elements() const { return ghost_elem_global_.size(); }
   bool distributed() const { return distributed_; }
   int rank() const { return comm_.rank(); }
@@ -504,7 +498,6 @@ class Driver : public core::ForceTerm {
         a.put(ghost_elem_global_);
         a.put(ghost_node_global_);
         a.put(kface_);
-        a.put(amax_);
         a.put(elem_owner_);
         // the ghost nodes as last received: the next update's rebuild test reads them
         a.put(std::vector<double>(xe_.begin() + 3 * topo.n_nodes, xe_.end()));
@@ -562,7 +555,6 @@ class Driver : public core::ForceTerm {
         a.get(ghost_elem_global_);
         a.get(ghost_node_global_);
         a.get(kface_);
-        a.get(amax_);
         a.get(elem_owner_);
         std::vector<double> gx, gv;
         a.get(gx);
@@ -571,7 +563,7 @@ class Driver : public core::ForceTerm {
         a.get(pair_kt_);
         a.get(pair_booked_);
         const std::size_t ng = ghost_node_global_.size(), ne = static_cast<std::size_t>(topo.n_elems) + ghost_elem_global_.size();
-        if (en_ext_.size() != 4 * ne || kface_.size() != ne || amax_.size() != ne || elem_owner_.size() != ne || gx.size() != 3 * ng ||
+        if (en_ext_.size() != 4 * ne || kface_.size() != ne || elem_owner_.size() != ne || gx.size() != 3 * ng ||
             gv.size() != 3 * ng || keys_.size() != pairs_.size() || pair_kt_.size() != pairs_.size() || pair_booked_.size() != pairs_.size())
           throw std::invalid_argument("contact: the checkpoint's ghost elements do not match its pairs");
         const std::int32_t n_all = static_cast<std::int32_t>(static_cast<std::size_t>(topo.n_nodes) + ng);
@@ -701,7 +693,7 @@ class Driver : public core::ForceTerm {
   bool soft_pending_ = false;            // softened CIEs not yet seen by a search
   std::size_t updates_since_build_ = 0;
   static constexpr std::size_t kSoftenedRebuildEvery = 50;
-  std::vector<double> kface_, amax_;        // [elem]
+  std::vector<double> kface_, amax_;        // [elem] (ghost elements: kface_ only; amax_ serves the platens, own elements)
   std::vector<double> x_ref_;               // [node][3] reference positions
   Eigen::Vector3d ref_x(std::int32_t v) const { return Eigen::Map<const Eigen::Vector3d>(&x_ref_[3 * static_cast<std::size_t>(v)]); }
   std::vector<CandidatePair> pairs_, old_pairs_;
@@ -975,7 +967,7 @@ class Driver : public core::ForceTerm {
   }
   // Ghost elements (set_ghost_elements): to every other rank r, this rank's active elements
   // within the buffer of r's box and of one of r's particles' boxes (as refresh_remote's nodes),
-  // each with its whole-model number, its nodes' numbers, its face stiffness and largest face;
+  // each with its whole-model number, its nodes' numbers and its face stiffness;
   // their nodes' x and v once per rank. From every other rank, in rank order, the same: the
   // ghost tables are made anew (ghost nodes numbered from topo.n_nodes, elements from
   // topo.n_elems, in the order received: deterministic).
@@ -1002,7 +994,6 @@ class Driver : public core::ForceTerm {
             for (int d = 0; d < 3; ++d) nvals[R].push_back(src[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(d)]);
         }
         evals[R].push_back(kface_[static_cast<std::size_t>(e)]);
-        evals[R].push_back(amax_[static_cast<std::size_t>(e)]);
       }
     }
     const auto in_eids = comm_.alltoallv(eids);
@@ -1012,7 +1003,6 @@ class Driver : public core::ForceTerm {
     const std::size_t ne = static_cast<std::size_t>(topo.n_elems), nn = static_cast<std::size_t>(topo.n_nodes);
     en_ext_.resize(4 * ne);
     kface_.resize(ne);
-    amax_.resize(ne);
     elem_owner_.resize(ne);
     ghost_elem_global_.clear();
     ghost_node_global_.clear();
@@ -1039,7 +1029,7 @@ class Driver : public core::ForceTerm {
       const auto& ei = in_eids[static_cast<std::size_t>(r)];
       if (ei.size() % 5 != 0) throw std::runtime_error("contact: rank " + std::to_string(r) + " sent malformed ghost records");
       const std::size_t n_e = ei.size() / 5;
-      const double* b = in_vals_check(in_evals[static_cast<std::size_t>(r)], 2 * n_e, r);
+      const double* b = in_vals_check(in_evals[static_cast<std::size_t>(r)], n_e, r);
       for (std::size_t k = 0; k < n_e; ++k) {
         ghost_elem_global_.push_back(ei[5 * k]);
         for (int a = 1; a < 5; ++a) {
@@ -1048,7 +1038,6 @@ class Driver : public core::ForceTerm {
           en_ext_.push_back(it->second);
         }
         kface_.push_back(*b++);
-        amax_.push_back(*b++);
         elem_owner_.push_back(r);
       }
     }
