@@ -1,5 +1,6 @@
 // Bindings of fdem::core (fdem._kernels.core): the force-term protocol as seen from Python.
 #include <memory>
+#include <optional>
 
 #include "bindings.hpp"
 #include "fdem/core/term.hpp"
@@ -34,6 +35,19 @@ void bind_core(py::module_ m) {
             if (!t.add_stiffness(v.data(), kv.mutable_data())) return py::none();
             return std::move(kv);
           }, py::arg("v"), "K v of the stiffness model behind omega2_bound, (n_nodes, 3); None if the term has none")
+      .def("compute", [](core::ForceTerm& t, carray<double> x, std::optional<carray<double>> v, double time, double dt, std::int64_t step) {
+            require(x.size() == 3 * t.term_nodes(), "x must be (n_nodes, 3)");
+            if (v) require(v->size() == 3 * t.term_nodes(), "v must be (n_nodes, 3)");
+            core::StepState st;
+            st.x = x.data();
+            st.v_half = v ? v->data() : nullptr;
+            st.t = time;
+            st.dt = dt;
+            st.step = step;
+            py::gil_scoped_release release;
+            t.compute(st);
+          }, py::arg("x"), py::arg("v") = py::none(), py::arg("t") = 0.0, py::arg("dt") = 0.0, py::arg("step") = 0,
+          "the term's compute at positions x (and half-step velocities v) outside a solver (tests); collective where the term is")
       .def("node_forces", [](const core::ForceTerm& t) {
             const core::GatherView g = t.forces();
             py::array_t<double> f({py::ssize_t(t.term_nodes()), py::ssize_t(3)});

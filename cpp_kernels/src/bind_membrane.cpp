@@ -99,6 +99,17 @@ void bind_membrane(py::module_ m) {
             return copy3(Eigen::Vector3d(out[0], out[1], out[2]));
           }, py::arg("nodes"), "sum of the membrane forces on the given nodes [N] (an end ring: the force on its platen)")
       .def("stored_energy", &membrane::Elements::stored_energy)
+      .def("set_partition", [](membrane::Elements& e, const parallel::Communicator& c, carray<std::int32_t> owner) {
+            e.set_partition(c, owner.data(), owner.size());
+          }, py::arg("comm"), py::arg("owner"),
+          "MPI ranks: owner (n_nodes,) the rank of each membrane node; this rank computes the triangles at its nodes, and "
+          "compute() shares the node forces and energies (collective; docs/parallel.md)")
+      .def("share_output", [](membrane::Elements& e) {
+            py::gil_scoped_release release;
+            e.share_output();
+          }, "MPI ranks: gathers every rank's per-triangle output (stretch, stress, direction, state); collective")
+      .def_property_readonly("distributed", &membrane::Elements::distributed)
+      .def_property_readonly("n_active_triangles", &membrane::Elements::n_active_triangles, "the triangles this rank computes")
       .def("lumped_mass", [](const membrane::Elements& e) { return py::array_t<double>(py::cast(e.lumped_mass())); }, "rho t0 A0/3 per vertex, (n_nodes,) [kg]")
       .def("element_omega2", [](const membrane::Elements& e) { return py::array_t<double>(py::cast(e.element_omega2())); })
       .def("element_bound", [](const membrane::Elements& e) { return e.omega2_bound(); }, "max element omega^2 with the own lumped masses [1/s^2]")

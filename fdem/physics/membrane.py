@@ -313,7 +313,19 @@ class Membrane(Term):
     kernel: object = None
 
     name = "membrane"
-    shared = True  # MPI ranks: every rank has the whole membrane
+    shared = True  # MPI ranks: every rank has the whole membrane (its energies booked by rank 0)
+
+    def distribute(self, partition) -> "Membrane":
+        """The membrane on MPI ranks: each rank computes the triangles at its share of the
+        membrane nodes (contiguous runs of the mesh's node order, rows around the axis), and the
+        node forces and energies are shared at every step, those of one process bit for bit
+        (membrane::Elements::set_partition, docs/parallel.md)."""
+        size = int(partition.comm.Get_size())
+        owner = np.full(int(self.kernel.n_nodes), -1, dtype=np.int32)
+        k = np.arange(self.mesh.n_nodes, dtype=np.int64)
+        owner[self.offset:self.offset + self.mesh.n_nodes] = (k * size) // self.mesh.n_nodes
+        self.kernel.set_partition(partition.kernel, owner)
+        return self
 
     @property
     def triangles(self) -> np.ndarray:
@@ -337,6 +349,7 @@ class Membrane(Term):
         return np.asarray(self.kernel.resultant_force(self.top if which == "top" else self.bottom))
 
     def columns(self, run, e: dict) -> dict:
+        self.kernel.share_output()  # MPI ranks: every rank's triangles (collective; one rank: nothing)
         st = self.kernel.stretch
         return {"Es_membrane_J": self.energy()["stored"], "membrane_stretch_max": float(st[:, 0].max()),
                 "membrane_wrinkled": float(np.mean(self.kernel.state == 1)), "membrane_slack": float(np.mean(self.kernel.state == 2)),

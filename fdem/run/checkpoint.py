@@ -29,7 +29,7 @@ from fdem.errors import ConfigError
 # entry-check statistics; 3: both contacts' per-couple distance bounds; 4: the contact's ghost
 # elements on MPI ranks), so that an older
 # checkpoint is refused by name instead of misread.
-FORMAT = "fdem-checkpoint-4"
+FORMAT = "fdem-checkpoint-5"
 
 
 def config_digest(config_text: str) -> str:

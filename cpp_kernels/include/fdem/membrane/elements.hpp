@@ -26,6 +26,12 @@
 //     with scale +1 (they act on the nodes); energy().stored = stored_energy(); on_bulk_nodes()
 //     is false (the membrane nodes belong to no bulk cell: the solver updates them after its
 //     fused sweep); omega2_bound(mass) is the element bound with the solver's masses.
+//   MPI ranks (set_partition): each rank computes the triangles at the membrane nodes it owns,
+//     sums its own nodes' forces as one process does (from zero, in slot order), and compute()
+//     trades them and the triangles' energies with the other ranks (one allgather): every rank
+//     then reads the node forces and the stored energy of one process, bit for bit. compute()
+//     is collective from then on, and so is share_output(), which completes the per-triangle
+//     output (stretch, stress, direction, state) before it is read. Doc: docs/parallel.md.
 #pragma once
 #include <Eigen/Dense>
 #include <algorithm>
@@ -40,6 +46,7 @@
 #include "fdem/core/slot_gather.hpp"
 #include "fdem/core/term.hpp"
 #include "fdem/membrane/law.hpp"
+#include "fdem/parallel/communicator.hpp"
 
 namespace fdem::membrane {
 
@@ -96,9 +103,12 @@ class Elements : public core::ForceTerm {
     const double t0 = params_.thickness;
     const Compression mode = params_.compression;
     std::ptrdiff_t bad = std::numeric_limits<std::ptrdiff_t>::max();
+    // On MPI ranks only the triangles at this rank's nodes (set_partition).
+    const std::ptrdiff_t n_run = distributed_ ? static_cast<std::ptrdiff_t>(active_.size()) : n_tri_;
     // Small membranes run serially: starting threads costs more than the loop.
-#pragma omp parallel for schedule(static) reduction(min : bad) if (n_tri_ > kParallelMin)
-    for (std::ptrdiff_t t = 0; t < n_tri_; ++t) {
+#pragma omp parallel for schedule(static) reduction(min : bad) if (n_run > kParallelMin)
+    for (std::ptrdiff_t k = 0; k < n_run; ++k) {
+      const std::ptrdiff_t t = distributed_ ? active_[static_cast<std::size_t>(k)] : k;
       const std::int32_t* v = &tri_[static_cast<std::size_t>(3 * t)];
       const double *x0 = x + 3 * v[0], *x1 = x + 3 * v[1], *x2 = x + 3 * v[2];
       const double a = minv_[3 * t], b = minv_[3 * t + 1], d = minv_[3 * t + 2];
@@ -147,11 +157,96 @@ class Elements : public core::ForceTerm {
     return bad == std::numeric_limits<std::ptrdiff_t>::max() ? -1 : bad;
   }
 
-  /// out[0..2] += the membrane force on node n (zero for nodes without triangles).
-  void node_force(std::ptrdiff_t n, double* out) const { gather_.add_node_force(n, slot_.data(), out); }
+  /// out[0..2] += the membrane force on node n (zero for nodes without triangles): the node's
+  /// sum of its slots from zero, then added (the same double on any number of ranks).
+  void node_force(std::ptrdiff_t n, double* out) const {
+    double s[3] = {0.0, 0.0, 0.0};
+    if (distributed_) {
+      for (int i = 0; i < 3; ++i) s[i] = node_force_[3 * static_cast<std::size_t>(n) + i];
+    } else {
+      gather_.add_node_force(n, slot_.data(), s);
+    }
+    for (int i = 0; i < 3; ++i) out[i] += s[i];
+  }
 
   /// f[3n + i] += scale * (membrane force on node n), every node.
-  void add_forces(double* f, double scale = 1.0) const { gather_.add_forces(slot_.data(), f, scale); }
+  void add_forces(double* f, double scale = 1.0) const {
+    if (distributed_)
+      node_table_.add_forces(node_force_.data(), f, scale);
+    else
+      gather_.add_forces(slot_.data(), f, scale);
+  }
+
+  /// MPI ranks: owner[n] (n = 0..n_nodes) is the rank that owns node n (read at the nodes of
+  /// triangles only). This rank computes the triangles with a vertex it owns; each triangle's
+  /// energy and output are reported by the owner of its first vertex. Every rank must pass the
+  /// same owners. One rank: nothing changes.
+  void set_partition(const parallel::Communicator& c, const std::int32_t* owner, std::ptrdiff_t n) {
+    if (n != n_nodes_) throw std::invalid_argument("membrane: set_partition needs one owner per node (" + std::to_string(n_nodes_) + "), got " + std::to_string(n));
+    if (c.serial()) return;
+    const int me = c.rank();
+    // The ranks name a membrane node by its place among the membrane's nodes (the j-th node with
+    // triangles): models of some particles put the membrane after their own nodes, at different ids.
+    std::vector<std::int32_t> mnodes, own_nodes, own_places;
+    for (std::ptrdiff_t v = 0; v < n_nodes_; ++v) {
+      if (!gather_.has_slots(v)) continue;
+      if (owner[v] < 0 || owner[v] >= c.size())
+        throw std::invalid_argument("membrane: node " + std::to_string(v) + " has owner " + std::to_string(owner[v]) + ", not a rank of " + std::to_string(c.size()));
+      if (owner[v] == me) {
+        own_nodes.push_back(static_cast<std::int32_t>(v));
+        own_places.push_back(static_cast<std::int32_t>(mnodes.size()));
+      }
+      mnodes.push_back(static_cast<std::int32_t>(v));
+    }
+    const std::ptrdiff_t n_membrane = static_cast<std::ptrdiff_t>(mnodes.size());
+    active_.clear();
+    std::vector<std::int32_t> own_tri;
+    for (std::ptrdiff_t t = 0; t < n_tri_; ++t) {
+      const std::int32_t* v = &tri_[static_cast<std::size_t>(3 * t)];
+      if (owner[v[0]] == me || owner[v[1]] == me || owner[v[2]] == me) active_.push_back(static_cast<std::int32_t>(t));
+      if (owner[v[0]] == me) own_tri.push_back(static_cast<std::int32_t>(t));
+    }
+    all_nodes_ = c.allgatherv(own_places, &node_count_);
+    all_tri_ = c.allgatherv(own_tri, &tri_count_);
+    if (static_cast<std::ptrdiff_t>(all_nodes_.size()) != n_membrane || static_cast<std::ptrdiff_t>(all_tri_.size()) != n_tri_)
+      throw std::invalid_argument("membrane: the ranks were given different node owners");
+    for (std::int32_t& j : all_nodes_) {
+      if (j < 0 || j >= n_membrane) throw std::invalid_argument("membrane: the ranks hold different membranes");
+      j = mnodes[static_cast<std::size_t>(j)];  // this model's id
+    }
+    own_nodes_ = std::move(own_nodes);
+    own_tri_ = std::move(own_tri);
+    if (node_force_.size() != 3 * static_cast<std::size_t>(n_nodes_)) node_force_.assign(3 * static_cast<std::size_t>(n_nodes_), 0.0);  // kept at a new split: every rank's are the whole membrane's
+    node_table_.build(n_nodes_, all_nodes_.size(), [&](std::size_t k) { return static_cast<std::int64_t>(all_nodes_[k]); },
+                      [&](std::size_t k) { return 3 * static_cast<std::size_t>(all_nodes_[k]); }, [](std::size_t) { return true; });
+    comm_ = c;
+    distributed_ = true;
+  }
+
+  /// MPI ranks: every rank's per-triangle output (stretch, stress, direction, state) of the last
+  /// update, gathered (collective). One rank: nothing to do.
+  void share_output() {
+    if (!distributed_) return;
+    std::vector<double> mine;
+    mine.reserve(9 * own_tri_.size());
+    for (const std::int32_t t : own_tri_) {
+      for (int k = 0; k < 3; ++k) mine.push_back(stretch_[3 * static_cast<std::size_t>(t) + k]);
+      for (int k = 0; k < 2; ++k) mine.push_back(stress_[2 * static_cast<std::size_t>(t) + k]);
+      for (int k = 0; k < 3; ++k) mine.push_back(dir_[3 * static_cast<std::size_t>(t) + k]);
+      mine.push_back(static_cast<double>(state_[static_cast<std::size_t>(t)]));
+    }
+    const std::vector<double> all = comm_.allgatherv(mine);
+    for (std::size_t k = 0; k < all_tri_.size(); ++k) {
+      const std::size_t t = static_cast<std::size_t>(all_tri_[k]);
+      const double* a = &all[9 * k];
+      for (int i = 0; i < 3; ++i) stretch_[3 * t + i] = a[i];
+      for (int i = 0; i < 2; ++i) stress_[2 * t + i] = a[3 + i];
+      for (int i = 0; i < 3; ++i) dir_[3 * t + i] = a[5 + i];
+      state_[t] = static_cast<std::uint8_t>(a[8]);
+    }
+  }
+  bool distributed() const { return distributed_; }
+  std::ptrdiff_t n_active_triangles() const { return distributed_ ? static_cast<std::ptrdiff_t>(active_.size()) : n_tri_; }
 
   /// Sum of the membrane forces on the given nodes (in the given order; a repeated id counts
   /// twice), out[3] overwritten. With the nodes clamped to a rigid platen (the end rings) this
@@ -216,24 +311,36 @@ class Elements : public core::ForceTerm {
   const char* name() const override { return "membrane"; }
   std::ptrdiff_t term_nodes() const override { return n_nodes_; }
   void compute(const core::StepState& s) override {
-    const std::ptrdiff_t bad = update(s.x);
+    std::ptrdiff_t bad = update(s.x);
+    if (distributed_) bad = share(bad);
     if (bad >= 0)
       throw std::runtime_error("membrane: triangle " + std::to_string(bad) + " could not be evaluated at step " + std::to_string(s.step) +
                                " (non-finite positions, or zero area under the plain law): the time step is too large or the membrane is crushed");
   }
-  core::GatherView forces() const override { return {&gather_, slot_.data(), 1.0}; }
+  core::GatherView forces() const override {
+    return distributed_ ? core::GatherView{&node_table_, node_force_.data(), 1.0} : core::GatherView{&gather_, slot_.data(), 1.0};
+  }
   core::TermEnergy energy() const override { return {0.0, stored_energy(), 0.0, 0.0}; }
   bool on_bulk_nodes() const override { return false; }
   // Checkpoints: the output of the last update (forces are read before the next compute).
+  // On MPI ranks also the node forces every rank received (they are this rank's slots and the
+  // others' sums).
   void save(core::Archive& a) const override {
     a.tag("membrane", n_tri_);
     for (const auto* v : {&slot_, &energy_, &stretch_, &stress_, &dir_}) a.put(*v);
     a.put(state_);
+    a.tag("membrane_ranks", distributed_ ? comm_.size() : 1);
+    if (distributed_) a.put(node_force_);
   }
   void load(core::Archive& a) override {
     a.expect("membrane", n_tri_);
     for (auto* v : {&slot_, &energy_, &stretch_, &stress_, &dir_}) a.get(*v);
     a.get(state_);
+    a.expect("membrane_ranks", distributed_ ? comm_.size() : 1);
+    if (distributed_) {
+      a.get(node_force_);
+      if (node_force_.size() != 3 * static_cast<std::size_t>(n_nodes_)) throw std::runtime_error("membrane: the checkpoint's node forces are not this model's");
+    }
   }
   /// The element bound with the solver's nodal masses mass[n_nodes]: Irons' theorem holds for
   /// any split of each node's mass among its elements, so triangle t may take the share
@@ -277,6 +384,32 @@ class Elements : public core::ForceTerm {
  private:
   double element_mass(std::ptrdiff_t t) const { return params_.density * params_.thickness * area0_[static_cast<std::size_t>(t)] / 3.0; }
 
+  // MPI ranks, after update(): this rank's nodes' forces (each from zero in slot order, as one
+  // process sums them), its triangles' energies and its worst triangle go to every rank in one
+  // allgather; returns the lowest bad triangle of all ranks (-1: none), so that all ranks fail alike.
+  std::ptrdiff_t share(std::ptrdiff_t bad) {
+    std::vector<double> mine;
+    mine.reserve(1 + 3 * own_nodes_.size() + own_tri_.size());
+    mine.push_back(static_cast<double>(bad));
+    for (const std::int32_t n : own_nodes_) {
+      double f[3] = {0.0, 0.0, 0.0};
+      gather_.add_node_force(n, slot_.data(), f);
+      mine.insert(mine.end(), f, f + 3);
+    }
+    for (const std::int32_t t : own_tri_) mine.push_back(energy_[static_cast<std::size_t>(t)]);
+    const std::vector<double> all = comm_.allgatherv(mine);
+    std::ptrdiff_t worst = -1;
+    std::size_t at = 0, node = 0, tri = 0;
+    for (int r = 0; r < comm_.size(); ++r) {
+      const std::ptrdiff_t b = static_cast<std::ptrdiff_t>(all[at++]);
+      if (b >= 0 && (worst < 0 || b < worst)) worst = b;
+      for (int k = 0; k < node_count_[static_cast<std::size_t>(r)]; ++k, ++node)
+        for (int i = 0; i < 3; ++i) node_force_[3 * static_cast<std::size_t>(all_nodes_[node]) + i] = all[at++];
+      for (int k = 0; k < tri_count_[static_cast<std::size_t>(r)]; ++k, ++tri) energy_[static_cast<std::size_t>(all_tri_[tri])] = all[at++];
+    }
+    return worst;
+  }
+
   Params params_;
   Terms terms_;
   std::ptrdiff_t n_tri_ = 0, n_nodes_ = 0;
@@ -290,6 +423,15 @@ class Elements : public core::ForceTerm {
   std::vector<double> stress_;     // [tri][2]
   std::vector<double> dir_;        // [tri][3]
   std::vector<std::uint8_t> state_;  // [tri]
+  // MPI ranks (set_partition)
+  parallel::Communicator comm_;
+  bool distributed_ = false;
+  std::vector<std::int32_t> active_;               // the triangles computed here (a vertex owned), increasing
+  std::vector<std::int32_t> own_nodes_, own_tri_;  // this rank's nodes; the triangles it reports
+  std::vector<std::int32_t> all_nodes_, all_tri_;  // every rank's, in rank order
+  std::vector<int> node_count_, tri_count_;        // [rank] their counts
+  std::vector<double> node_force_;                 // [node][3] the membrane force on every node
+  core::SlotGather node_table_;                    // one slot per membrane node, over node_force_
 };
 
 }  // namespace fdem::membrane
