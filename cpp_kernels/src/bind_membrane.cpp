@@ -80,6 +80,7 @@ void bind_membrane(py::module_ m) {
            "membrane triangles (n, 3) into a layout of n_nodes nodes with reference positions X (n_nodes, 3)")
       .def("update", [](membrane::Elements& e, carray<double> x) {
             require(x.size() == 3 * e.n_nodes(), "x must be (n_nodes, 3)");
+            require(!e.distributed(), "membrane: update() of a membrane shared out over MPI ranks computes only this rank's triangles; use compute()");
             std::ptrdiff_t bad;
             {
               py::gil_scoped_release release;

@@ -27,7 +27,8 @@ from fdem.errors import ConfigError
 
 # The layout of the C++ archives: raised whenever a term's save/load changes (2: the contact's
 # entry-check statistics; 3: both contacts' per-couple distance bounds; 4: the contact's ghost
-# elements on MPI ranks), so that an older
+# elements on MPI ranks; 5: the membrane's rank count and, on MPI ranks, the node forces its
+# ranks traded), so that an older
 # checkpoint is refused by name instead of misread.
 FORMAT = "fdem-checkpoint-5"
 

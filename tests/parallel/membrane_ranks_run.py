@@ -6,7 +6,8 @@
 A membrane cylinder (particle nodes before it in the layout, as in a triaxial test) is deformed
 by a fixed random field; every rank computes the term twice: whole (no partition) and shared out.
 Rank 0 writes OUT.npz: both node forces, stored energies, ring forces and per-triangle outputs,
-every rank's count of computed triangles, and the error a bad owner array raises.
+every rank's count of computed triangles, and the errors a bad owner array and a bare update()
+of the shared-out term raise.
 """
 
 import sys
@@ -42,6 +43,11 @@ def main(out: str) -> None:
     for t in (whole, shared):
         t.kernel.compute(x, step=5)
     shared.kernel.share_output()
+    refused = ""
+    try:
+        shared.kernel.update(x)
+    except ValueError as e:
+        refused = str(e)
     bad = ""
     try:
         shared.kernel.set_partition(part.kernel, np.zeros(3, dtype=np.int32))
@@ -61,7 +67,7 @@ def main(out: str) -> None:
             res[f"{name}_stress"] = k.stress
             res[f"{name}_state"] = k.state
         np.savez(out, counts=np.array(counts), n_triangles=int(whole.kernel.n_triangles), n_theta=int(mesh.n_theta), ranks=size,
-                 distributed=bool(shared.kernel.distributed), bad=bad, **res)
+                 distributed=bool(shared.kernel.distributed), bad=bad, refused=refused, **res)
 
 
 if __name__ == "__main__":

@@ -31,3 +31,4 @@ def test_the_membrane_shared_out_over_ranks_gives_the_forces_and_energy_of_the_w
     counts = d["counts"]
     assert counts.sum() >= n and np.all(counts <= n / ranks + 8 * n_theta), counts
     assert "one owner per node" in str(d["bad"])
+    assert "use compute()" in str(d["refused"])  # a bare update() would leave the shared node forces stale

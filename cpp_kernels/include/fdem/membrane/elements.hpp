@@ -15,7 +15,8 @@
 //     per node through a core::SlotGather in a fixed order, so forces and energies are bitwise
 //     the same for any number of OpenMP threads.
 //   Calling rule: update(x) at the positions of the step, then node_force / add_forces /
-//     stored_energy / stretch / stress / resultant_force read that update. The law has no
+//     stored_energy / stretch / stress / resultant_force read that update (on MPI ranks:
+//     compute(), then share_output() for the per-triangle output; the update binding refuses). The law has no
 //     history: update() may be called any number of times (finite differences, line searches).
 //   Threads: update() is an OpenMP loop over triangles without allocation; the readers are const.
 //   Errors: setup() throws std::invalid_argument (bad parameters, node ids, degenerate reference
@@ -107,8 +108,8 @@ class Elements : public core::ForceTerm {
     const std::ptrdiff_t n_run = distributed_ ? static_cast<std::ptrdiff_t>(active_.size()) : n_tri_;
     // Small membranes run serially: starting threads costs more than the loop.
 #pragma omp parallel for schedule(static) reduction(min : bad) if (n_run > kParallelMin)
-    for (std::ptrdiff_t k = 0; k < n_run; ++k) {
-      const std::ptrdiff_t t = distributed_ ? active_[static_cast<std::size_t>(k)] : k;
+    for (std::ptrdiff_t j = 0; j < n_run; ++j) {
+      const std::ptrdiff_t t = distributed_ ? active_[static_cast<std::size_t>(j)] : j;
       const std::int32_t* v = &tri_[static_cast<std::size_t>(3 * t)];
       const double *x0 = x + 3 * v[0], *x1 = x + 3 * v[1], *x2 = x + 3 * v[2];
       const double a = minv_[3 * t], b = minv_[3 * t + 1], d = minv_[3 * t + 2];
@@ -188,34 +189,45 @@ class Elements : public core::ForceTerm {
     // The ranks name a membrane node by its place among the membrane's nodes (the j-th node with
     // triangles): models of some particles put the membrane after their own nodes, at different ids.
     std::vector<std::int32_t> mnodes, own_nodes, own_places;
+    std::string error;
     for (std::ptrdiff_t v = 0; v < n_nodes_; ++v) {
       if (!gather_.has_slots(v)) continue;
-      if (owner[v] < 0 || owner[v] >= c.size())
-        throw std::invalid_argument("membrane: node " + std::to_string(v) + " has owner " + std::to_string(owner[v]) + ", not a rank of " + std::to_string(c.size()));
+      if ((owner[v] < 0 || owner[v] >= c.size()) && error.empty())
+        error = "membrane: node " + std::to_string(v) + " has owner " + std::to_string(owner[v]) + ", not a rank of " + std::to_string(c.size());
       if (owner[v] == me) {
         own_nodes.push_back(static_cast<std::int32_t>(v));
         own_places.push_back(static_cast<std::int32_t>(mnodes.size()));
       }
       mnodes.push_back(static_cast<std::int32_t>(v));
     }
+    double failed = error.empty() ? 0.0 : 1.0;  // every rank fails alike, before any collective of the split
+    c.max(&failed, 1);
+    if (failed > 0.0) throw std::invalid_argument(error.empty() ? "membrane: another rank was given a bad node owner" : error);
     const std::ptrdiff_t n_membrane = static_cast<std::ptrdiff_t>(mnodes.size());
-    active_.clear();
-    std::vector<std::int32_t> own_tri;
+    std::vector<std::int32_t> active, own_tri;
     for (std::ptrdiff_t t = 0; t < n_tri_; ++t) {
       const std::int32_t* v = &tri_[static_cast<std::size_t>(3 * t)];
-      if (owner[v[0]] == me || owner[v[1]] == me || owner[v[2]] == me) active_.push_back(static_cast<std::int32_t>(t));
+      if (owner[v[0]] == me || owner[v[1]] == me || owner[v[2]] == me) active.push_back(static_cast<std::int32_t>(t));
       if (owner[v[0]] == me) own_tri.push_back(static_cast<std::int32_t>(t));
     }
-    all_nodes_ = c.allgatherv(own_places, &node_count_);
-    all_tri_ = c.allgatherv(own_tri, &tri_count_);
-    if (static_cast<std::ptrdiff_t>(all_nodes_.size()) != n_membrane || static_cast<std::ptrdiff_t>(all_tri_.size()) != n_tri_)
+    std::vector<int> node_count, tri_count;
+    std::vector<std::int32_t> all_nodes = c.allgatherv(own_places, &node_count);
+    std::vector<std::int32_t> all_tri = c.allgatherv(own_tri, &tri_count);
+    // the same on every rank (gathered): all ranks throw alike
+    if (static_cast<std::ptrdiff_t>(all_nodes.size()) != n_membrane || static_cast<std::ptrdiff_t>(all_tri.size()) != n_tri_)
       throw std::invalid_argument("membrane: the ranks were given different node owners");
-    for (std::int32_t& j : all_nodes_) {
+    for (std::int32_t& j : all_nodes) {
       if (j < 0 || j >= n_membrane) throw std::invalid_argument("membrane: the ranks hold different membranes");
       j = mnodes[static_cast<std::size_t>(j)];  // this model's id
     }
+    // committed only now: a failed split leaves the term as it was
+    active_ = std::move(active);
     own_nodes_ = std::move(own_nodes);
     own_tri_ = std::move(own_tri);
+    all_nodes_ = std::move(all_nodes);
+    all_tri_ = std::move(all_tri);
+    node_count_ = std::move(node_count);
+    tri_count_ = std::move(tri_count);
     if (node_force_.size() != 3 * static_cast<std::size_t>(n_nodes_)) node_force_.assign(3 * static_cast<std::size_t>(n_nodes_), 0.0);  // kept at a new split: every rank's are the whole membrane's
     node_table_.build(n_nodes_, all_nodes_.size(), [&](std::size_t k) { return static_cast<std::int64_t>(all_nodes_[k]); },
                       [&](std::size_t k) { return 3 * static_cast<std::size_t>(all_nodes_[k]); }, [](std::size_t) { return true; });
@@ -388,8 +400,8 @@ class Elements : public core::ForceTerm {
   // process sums them), its triangles' energies and its worst triangle go to every rank in one
   // allgather; returns the lowest bad triangle of all ranks (-1: none), so that all ranks fail alike.
   std::ptrdiff_t share(std::ptrdiff_t bad) {
-    std::vector<double> mine;
-    mine.reserve(1 + 3 * own_nodes_.size() + own_tri_.size());
+    std::vector<double>& mine = share_buffer_;  // kept: no allocation per step on this side
+    mine.clear();
     mine.push_back(static_cast<double>(bad));
     for (const std::int32_t n : own_nodes_) {
       double f[3] = {0.0, 0.0, 0.0};
@@ -432,6 +444,7 @@ class Elements : public core::ForceTerm {
   std::vector<int> node_count_, tri_count_;        // [rank] their counts
   std::vector<double> node_force_;                 // [node][3] the membrane force on every node
   core::SlotGather node_table_;                    // one slot per membrane node, over node_force_
+  std::vector<double> share_buffer_;               // this rank's part of the step's allgather
 };
 
 }  // namespace fdem::membrane
