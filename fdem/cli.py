@@ -37,9 +37,9 @@ def modules():
     """The modules that register subcommands, in the order of the help text."""
     from fdem.campaigns import triaxial_series, weibull_campaign
     from fdem.experiments import ALL
-    from fdem.tools import bench, bench_ranks
+    from fdem.tools import bench, bench_ranks, triaxial_plot
 
-    return [*ALL, weibull_campaign, triaxial_series, bench, bench_ranks]
+    return [*ALL, weibull_campaign, triaxial_series, triaxial_plot, bench, bench_ranks]
 
 
 def build_parser() -> argparse.ArgumentParser:
