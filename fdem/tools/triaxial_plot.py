@@ -42,16 +42,14 @@ def read_rows(folder: Path) -> tuple[Path, list[dict]]:
         raise ConfigError(f"triaxial-plot: {path} is not the history of a triaxial test (no column {', '.join(missing)})")
     rows = []
     for n, r in enumerate(raw):
-        if None in r or any(v is None for v in r.values()):  # a row cut short (the run writing it as we read)
-            if n == len(raw) - 1:
-                break
-            raise ConfigError(f"triaxial-plot: {path} row {n + 2} does not have the header's columns")
         try:
+            if None in r or None in r.values():
+                raise ValueError("not the header's columns")
             rows.append({k: float(v) for k, v in r.items()})
         except ValueError:
-            if n == len(raw) - 1:
+            if n == len(raw) - 1:  # a row cut short: the run writing it as we read
                 break
-            raise ConfigError(f"triaxial-plot: {path} row {n + 2} is not numeric") from None
+            raise ConfigError(f"triaxial-plot: {path} row {n + 2} does not have the header's numeric columns") from None
     return path, rows
 
 
