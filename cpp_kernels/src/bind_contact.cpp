@@ -126,6 +126,10 @@ void bind_contact(py::module_ m) {
             for (std::size_t k = 0; k < d.pairs().size(); ++k) { out.mutable_data()[2 * k] = d.pairs()[k].i; out.mutable_data()[2 * k + 1] = d.pairs()[k].j; }
             return out;
           }, "(n, 2) candidate pairs of contact elements (sub-tet 8c + k of cell c for 10-node cells); ids from n_elements on are ghost elements (set_ghost_elements), numbered anew at every search")
+      .def("pair_work_flags", [](const contact::Driver& d) {
+            const std::vector<std::uint8_t> f = d.pair_work_flags();
+            return py::array_t<std::uint8_t>(py::ssize_t(f.size()), f.data());
+          }, "(n,) uint8 per candidate pair (the order of pairs()): bit 0 = its last update ran the exact test, bit 1 = it touches")
       .def_property_readonly("element_nodes", [](const contact::Driver& d) {
             py::array_t<std::int32_t> out({py::ssize_t(d.topo.n_elems), py::ssize_t(4)});
             std::copy(d.topo.elem_nodes.begin(), d.topo.elem_nodes.end(), out.mutable_data());

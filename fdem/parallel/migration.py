@@ -51,10 +51,24 @@ def bisection(run, x: np.ndarray | None, n_parts: int, axes: dict | None = None)
     return coordinate_bisection(centroids(run, x), weights, n_parts, axes)
 
 
+def work_weights(run) -> np.ndarray:
+    """(n_particles,) the estimated compute time of every particle per step [s]: the terms'
+    Term.particle_work (the bulk's tets, the CIEs, the contact couples by what their last update
+    cost) summed over the terms and over the ranks in rank order, the same on every rank.
+    Collective."""
+    w = np.zeros(int(run.particles.n_particles))
+    for t in run.terms:
+        est = t.particle_work(run)
+        if est is not None:
+            w += est
+    return run.sum(w)
+
+
 def rebalance(run) -> int:
-    """On MPI ranks: the coordinate bisection of the particles' current centroids (weighted by
-    their tets, its cuts along the axes of the first split); the particles whose rank it changes
-    migrate. A migration makes the contact terms search anew, which changes the results in the
+    """On MPI ranks: the coordinate bisection of the particles' current centroids, weighted by
+    their estimated work (work_weights: late in a breakable run the fracture faces' contact
+    couples crowd where the particles break; docs/parallel.md, "Balance"), its cuts along the
+    axes of the first split; the particles whose rank it changes migrate. A migration makes the contact terms search anew, which changes the results in the
     last bits and then more (the search schedule matters a little: docs/parallel.md,
     "Migration"); so a one-process run searches here too (Term.resplit), and 1 and N ranks stay
     bitwise equal. Returns how many particles moved."""
@@ -62,7 +76,7 @@ def rebalance(run) -> int:
         for t in run.terms[1:]:
             t.resplit(run)
         return 0
-    owner = bisection(run, None, run.partition.size, dict(run.partition.axes))  # the first split's cut axes
+    owner = coordinate_bisection(centroids(run), work_weights(run), run.partition.size, dict(run.partition.axes))  # the first split's cut axes
     moved = int(np.sum(owner != run.partition.owner))
     migrate(run, owner)  # also when none moves: the same searches as on any rank count
     return moved

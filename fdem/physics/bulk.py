@@ -57,6 +57,18 @@ def critical_step(omega2: float, xi: float) -> float:
     return 2.0 / math.sqrt(omega2) * (math.sqrt(1 + xi * xi) - xi)
 
 
+# Cost of one P1 tet per step: its forces and the update of its nodes (the broken layout), measured
+# with `fdem bench-ranks` on the demo triaxial (docs/parallel.md, "Balance"); a ten-node tet is
+# taken as 10/4 of it (not measured).
+CELL_SECONDS = 1.7e-7
+
+
+def own_cells(run) -> np.ndarray:
+    """(n_cells,) bool: the cells this MPI rank advances (all of them in one process)."""
+    part = run.partition
+    return np.ones(run.model.n_cells, dtype=bool) if part is None else part.cell_owner == part.rank
+
+
 @dataclass(eq=False)
 class BulkModel(Term):
     """The bulk: layout, masses, the C++ tets (``bulk``, one block) and their stable-step bound.
@@ -94,6 +106,11 @@ class BulkModel(Term):
 
     def describe(self) -> str:
         return f"{self.n_cells} tets (P{self.layout.degree}), {self.layout.n_nodes} nodes"
+
+    def particle_work(self, run) -> np.ndarray:
+        pc = np.asarray(run.particles.particle_of_cell)
+        per_cell = CELL_SECONDS * self.layout.cell_nodes.shape[1] / 4.0
+        return per_cell * np.bincount(pc[own_cells(run)], minlength=int(run.particles.n_particles)).astype(float)
 
     def stable_time_step(self, *terms, **named) -> float:
         """Critical step of central differences (critical_step) from the bounds: omega_max^2 <= the bulk's

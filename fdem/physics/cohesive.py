@@ -149,6 +149,12 @@ def breakable_particles(spec: str, n_particles: int) -> np.ndarray:
     return mask
 
 
+# Cost of one CIE per step (traction and forces; three-node faces), measured with `fdem
+# bench-ranks` on the demo triaxial (docs/parallel.md, "Balance"); six-node faces are taken as
+# twice it (not measured).
+CIE_SECONDS = 8.5e-8
+
+
 @dataclass(eq=False)
 class CohesiveModel(Term):
     """The CIEs of a run, a force term.
@@ -240,6 +246,15 @@ class CohesiveModel(Term):
             raise InternalError(f"cohesive: rank {new.rank} received no state for {int(np.sum(~filled))} of its CIEs")
         local.elements.unpack_records(rows.tobytes(), np.arange(local.n_cie, dtype=np.int32))
         return local
+
+    def particle_work(self, run) -> np.ndarray:
+        """The CIEs this rank advances (a rank's share holds its particles' only), by the particle of side A."""
+        n = int(run.particles.n_particles)
+        if not self.n_cie:
+            return np.zeros(n)
+        pc = np.asarray(run.particles.particle_of_cell)
+        per_cie = CIE_SECONDS * (2.0 if run.model.layout.cell_nodes.shape[1] == 10 else 1.0)
+        return per_cie * np.bincount(pc[self.cells[:, 0]], minlength=n).astype(float)
 
     def summary(self, run, rows: list[dict]) -> dict:
         last = rows[-1]

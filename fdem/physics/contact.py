@@ -89,6 +89,15 @@ def exterior_faces(vertices: np.ndarray, particle_of_cell: np.ndarray) -> tuple[
     return (ext // 4).astype(np.int32), (ext % 4).astype(np.int32)
 
 
+# Cost per step of a tet-tet candidate pair in the narrow phase: every listed pair (the pre-tests),
+# one that reaches the exact intersection, and one that touches (the overlap's integrals and
+# friction) on top; measured with `fdem bench-ranks` on the demo triaxial, at its installation
+# and late in its breakable shearing (docs/parallel.md, "Balance").
+PAIR_SECONDS = 1.0e-8
+EXACT_SECONDS = 7.5e-7
+TOUCH_SECONDS = 2.1e-6
+
+
 @dataclass(eq=False)
 class ContactModel(Term):
     """The contact of a run, a force term.
@@ -155,6 +164,28 @@ class ContactModel(Term):
         if coh is not None and coh.n_cie:
             self.driver.attach_cohesive(coh.elements)
         return self
+
+    def particle_work(self, run) -> np.ndarray:
+        """The tet-tet couples this rank computes, by what their last update cost (the driver's
+        pair_work_flags), half to the particle of each element it owns: a couple within a rank
+        counts once, and one across two ranks, computed by both, half on each."""
+        from fdem.errors import ConfigError
+
+        part = run.partition
+        if part is not None and part.numbering is not None:
+            raise ConfigError("contact: the work of models of some particles is not estimated (they do not migrate)")
+        n = int(run.particles.n_particles)
+        d = self.driver
+        pairs, flags = np.asarray(d.pairs()), np.asarray(d.pair_work_flags())
+        cost = PAIR_SECONDS + EXACT_SECONDS * (flags & 1) + TOUCH_SECONDS * ((flags >> 1) & 1)
+        per_cell = d.n_elements // max(run.model.n_cells, 1)
+        pc = np.asarray(run.particles.particle_of_cell)
+        out = np.zeros(n)
+        for side in (0, 1):
+            p = pc[pairs[:, side] // per_cell]
+            mine = np.ones(len(p), dtype=bool) if part is None else part.local_owner[p] == part.rank
+            out += np.bincount(p[mine], weights=0.5 * cost[mine], minlength=n)
+        return out
 
     def resplit(self, run) -> None:
         """A search at the next step, as after a migration (its couples merged with themselves)."""

@@ -70,6 +70,14 @@ class Term:
             raise ConfigError(f"the {self.name} term cannot follow particles to other MPI ranks (docs/parallel.md)")
         return out
 
+    def particle_work(self, run) -> "np.ndarray | None":
+        """This rank's share of the term's compute time per step, by particle of the run [s]
+        ((n_particles,), an estimate from counts of what the term computes now, with costs
+        measured on this machine; fdem.parallel.migration.work_weights sums it over the terms
+        and the ranks, and a rebalance splits the particles by it). None: no cost that follows
+        the particles (a shared term, or nothing in the loop)."""
+        return None
+
     def resplit(self, run) -> None:
         """In a one-process run, at the steps where MPI ranks would migrate particles: what a
         migration does to this term when no particle moves (a contact term searches anew), so that

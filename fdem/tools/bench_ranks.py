@@ -24,10 +24,12 @@ import time as wallclock
 import numpy as np
 
 
-def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, search: bool = False) -> dict | None:
+def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, search: bool = False,
+            rebalance: bool = False) -> dict | None:
     """The per-rank costs of `steps` steps of the triaxial test of cfg on the ranks of comm,
-    from the installation or from the state in `checkpoint` (a path); the summary on rank 0,
-    None on the others."""
+    from the installation or from the state in `checkpoint` (a path); rebalance: the particles
+    split anew by their work after the warm-up (Run.rebalance), then `warmup` steps more. The
+    summary on rank 0, None on the others."""
     from fdem.experiments.triaxial import TriaxialTest
     from fdem.run import checkpoint as ckpt
 
@@ -43,6 +45,10 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
             run.contact.driver.request_search()
             test.mcontact.kernel.request_search()
     solver.advance(warmup)  # the first search and the caches
+    moved = None
+    if rebalance:
+        moved = run.rebalance()  # by the work of the warm-up's last step (migration.work_weights)
+        solver.advance(warmup)
     before = dict(solver.term_seconds)
     st0 = run.contact.driver.stats()
     ms0 = test.mcontact.kernel.stats()["searches"]
@@ -66,7 +72,8 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
             "contact_searches": st["searches"] - st0["searches"], "membrane_contact_searches": ms["searches"] - ms0,
             "membrane_contact": {k: v for k, v in ms.items() if k.startswith(("couples", "touching"))},
             "ghost_nodes": int(run.contact.driver.n_ghost_nodes), "ghost_elements": int(run.contact.driver.n_ghost_elements),
-            "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles)}
+            "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles),
+            "rebalanced_particles": moved}
     # a migration of every particle to the next rank (the worst case; one process: the searches
     # it makes) and the step after it, which searches
     comm.Barrier()
@@ -99,6 +106,8 @@ def add_parser(sub, common=None) -> None:
     p.add_argument("--search", action="store_true", help="with --checkpoint: both contacts search at the first step: fresh "
                    "lists, for comparison; needed when --set changes a search buffer (the checkpoint's lists are the old one's)")
     p.add_argument("--warmup", type=int, default=10, help="steps before the measured ones")
+    p.add_argument("--rebalance", action="store_true", help="split the particles anew by their work after the warm-up "
+                   "(as a run's rebalance every run.migrate_every steps), then warm up again")
     p.add_argument("--checkpoint", default=None, help="start from the state of this checkpoint of a run of the same test "
                    "(written on as many ranks), instead of the installation")
     p.set_defaults(func=_command, mpi=True)
@@ -115,7 +124,7 @@ def _command(args) -> int:
     with abort_on_error(comm):
         sets = list(args.set) + [f'triaxial.sample="{args.sample}"']
         cfg = config.load(SCHEMA, args.config, sets, None)
-        res = measure(cfg, args.steps, comm, args.checkpoint, args.warmup, args.search)
+        res = measure(cfg, args.steps, comm, args.checkpoint, args.warmup, args.search, args.rebalance)
     if res is not None:
         print(json.dumps(res))
     return 0

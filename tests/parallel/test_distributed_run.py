@@ -95,6 +95,32 @@ def test_two_ranks_give_the_positions_of_one_process_bitwise_and_its_history_wit
     assert energy > 0
 
 
+def test_the_work_estimate_of_a_rebalance_counts_every_couple_once_on_any_rank_count(pressed):
+    """The rebalance splits the particles by their estimated work per step
+    (fdem.parallel.migration.work_weights): the bulk's tets, the CIEs, and the tet-tet couples by
+    what their last update ran (listed, exact test, touching), half to the particle of each
+    element. In one process the totals are the counts times their costs; on 2 ranks, where a
+    couple across the cut is computed by both ranks, each particle's work is still that of one
+    process; and the rebalance takes the bisection of that work, not of the tets."""
+    from fdem.physics import bulk, cohesive, contact
+
+    one, two = pressed
+    exact, pairs, touching = one["work_counts"]
+    assert exact > touching > 100 and pairs > exact  # the pressed sample: couples of every kind
+    n_cells = one["held"][0, 1]
+    np.testing.assert_allclose(one["work_bulk"].sum(), bulk.CELL_SECONDS * n_cells, rtol=1e-12)
+    n_cie = one["history"][-1, list(one["keys"]).index("broken_cie")] / one["history"][-1, list(one["keys"]).index("broken_fraction")]
+    np.testing.assert_allclose(one["work_cohesive"].sum(), cohesive.CIE_SECONDS * n_cie, rtol=1e-9)
+    expected = contact.PAIR_SECONDS * pairs + contact.EXACT_SECONDS * exact + contact.TOUCH_SECONDS * touching
+    np.testing.assert_allclose(one["work_contact"].sum(), expected, rtol=1e-12)
+    np.testing.assert_allclose(one["work_total"], one["work_bulk"] + one["work_cohesive"] + one["work_contact"], rtol=1e-12)
+    for k in ("work_bulk", "work_cohesive", "work_contact", "work_total"):
+        np.testing.assert_allclose(two[k], one[k], rtol=1e-12, err_msg=k)
+    assert two["work_counts"][0] > exact  # the couples across the cut: their exact tests run on both ranks
+    np.testing.assert_array_equal(two["after_rebalance"], two["by_work"])
+    assert np.any(two["by_work"] != two["by_tets"])  # the contact work moves the cut
+
+
 def test_ranks_that_hold_only_their_own_particles_run_as_one_process_bitwise(tmp_path, pressed):
     """Each rank meshes and builds only its own particles (fdem.parallel.local_model: the split
     made before meshing; Sample.mesh(ids=...); build_breakable_model told the whole model's

@@ -4,7 +4,8 @@ script is started with: the particles split over the ranks (fdem.parallel).
     mpirun -n N python tiny_sample_run.py OUT.npz press|collide [steps]
 
 press    between two platens, the top one moving down at 3 m/s, strong gravity: contact across
-         the ranks, CIEs damaged and removed
+         the ranks, CIEs damaged and removed; then two steps more, the rebalance's work estimate
+         (per term and in all), and on ranks the rebalance
 collide  no platens, no gravity: every node starts towards the sample's centre of mass at
          speed proportional to its distance; the total momentum stays what it was (zero)
 restart  press for `steps`, checkpoint (one file, every rank's state), press `steps` more; a
@@ -145,8 +146,28 @@ def main(out: str, mode: str, steps: int) -> None:
     rows = []
     run.run(Path(out).with_suffix(".dir"), [Stage("run", steps=steps)], history_every=max(steps // 10, 1), field_every=0,
             observers=[lambda r, row: rows.append(row), observe], progress=False)
-    x = run.positions()
+    x = np.array(run.positions())  # a copy: one process may hand out the solver's own array
     held = np.array(comm.allgather((run.particles.n_particles, run.model.n_cells)))  # what each rank's model holds
+    owner = run.partition.owner.copy() if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32)
+    work = {}
+    if mode == "press":  # the rebalance's work estimate (fdem.parallel.migration.work_weights) two steps on
+        from fdem.parallel import migration
+        from fdem.parallel.partition import coordinate_bisection
+
+        d = run.contact.driver
+        run.solver.advance(1)  # its forces were those of the run's last step: the first update is in the next
+        e0 = d.stats()["exact_tests"]
+        run.solver.advance(1)
+        st = d.stats()
+        work = {f"work_{t.name}": run.sum(w) for t in run.terms if (w := t.particle_work(run)) is not None}
+        work["work_total"] = migration.work_weights(run)
+        work["work_counts"] = run.sum(np.array([st["exact_tests"] - e0, st["pairs"], st["touching"]], dtype=float))
+        if run.partition is not None:
+            axes = dict(run.partition.axes)
+            work["by_work"] = coordinate_bisection(migration.centroids(run), work["work_total"], run.partition.size, dict(axes))
+            work["by_tets"] = migration.bisection(run, None, run.partition.size, dict(axes))
+            run.rebalance()
+            work["after_rebalance"] = run.partition.owner.copy()
     refused = ""
     if mode == "press-local":  # such a run cannot migrate yet: one message
         from fdem.errors import ConfigError
@@ -161,7 +182,7 @@ def main(out: str, mode: str, steps: int) -> None:
                  momentum=np.array(momentum), ghosts=np.array([run.contact.driver.n_ghost_nodes, run.contact.driver.n_ghost_elements]),
                  owners=np.array(owners + [run.partition.owner] if run.partition is not None else []),
                  migrations=np.array([run.migrations]), held=held, refused=np.array(refused),
-                 owner=run.partition.owner if run.partition is not None else np.zeros(particles.n_particles, dtype=np.int32))
+                 owner=owner, **work)
 
 
 if __name__ == "__main__":

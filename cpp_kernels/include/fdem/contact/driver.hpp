@@ -532,6 +532,7 @@ class Driver : public core::ForceTerm {
     a.get(q_diss_);
     a.get(q_touch_);
     a.get(q_dirty_);
+    q_exact_.assign(pairs_.size(), 0);  // not state: the first update after the restore sets it
     a.get(p_res_);
     a.get(p_normal_);
     a.get(slot_force_);
@@ -596,6 +597,14 @@ class Driver : public core::ForceTerm {
   }
 
   const std::vector<CandidatePair>& pairs() const { return pairs_; }
+  /// Per tet pair, what its last update cost: bit 0 = it reached the exact test, bit 1 = it
+  /// touches (the work estimate of a rebalance, fdem/physics/contact.py; not state).
+  std::vector<std::uint8_t> pair_work_flags() const {
+    std::vector<std::uint8_t> out(pairs_.size(), 0);
+    for (std::size_t q = 0; q < pairs_.size() && q < q_exact_.size(); ++q)
+      out[q] = static_cast<std::uint8_t>((q_exact_[q] ? 1 : 0) | (q_touch_[q] ? 2 : 0));
+    return out;
+  }
   const std::vector<PlatenPair>& platen_pairs() const { return ppairs_; }
   /// Tangential penalty of a tet-tet couple [N/m].
   double kt_pair(const CandidatePair& p) const {
@@ -706,6 +715,7 @@ class Driver : public core::ForceTerm {
   // Per couple q (tet-tet q < n_pairs, then the platen pairs), per step.
   std::vector<double> q_energy_, q_spring_, q_diss_;
   std::vector<std::uint8_t> q_touch_, q_dirty_;
+  std::vector<std::uint8_t> q_exact_;  // [tet pair] 1 = the last update ran its exact test (the work estimate; not state)
   std::vector<double> p_res_, p_normal_;     // [platen pair][3], [platen pair]: force of the platen on the tet
   // Force slots: tet-tet q -> slots 8q..8q+7 (a's nodes, then b's); platen pair r -> 8 n_pairs + 4r + k.
   std::vector<double> slot_force_;
@@ -1204,6 +1214,7 @@ class Driver : public core::ForceTerm {
     q_spring_.assign(nq, 0.0);
     q_diss_.assign(nq, 0.0);
     q_touch_.assign(nq, 0);
+    q_exact_.assign(n_tt, 0);
     q_dirty_.assign(nq, 1);  // one full pass: carried springs of couples no longer touching get released
     p_res_.assign(3 * n_pp, 0.0);
     p_normal_.assign(n_pp, 0.0);
@@ -1415,13 +1426,16 @@ class Driver : public core::ForceTerm {
     FrictionState& fs = fric_[q];
     if ((skip_ && separation_[q] > 2.0 * moved_) || boxes_apart(p.i, p.j)) {
       no_contact(q, fs, kt_pair(p), slots, 24);
+      if (q_exact_[q]) q_exact_[q] = 0;  // a store only when it changes (no cache-line sharing between threads)
       return 0;
     }
     const Mat34 xa = gather(x, p.i), xb = gather(x, p.j);
     if (outside_a_face(p.i, xb) || outside_a_face(p.j, xa)) {
       no_contact(q, fs, kt_pair(p), slots, 24);
+      if (q_exact_[q]) q_exact_[q] = 0;
       return 0;
     }
+    if (!q_exact_[q]) q_exact_[q] = 1;
     const TetPairResult r = tet_tet_contact(xa, xb, params.eps_p);
     if (!r.in_contact || r.degenerate) {
       no_contact(q, fs, kt_pair(p), slots, 24);
