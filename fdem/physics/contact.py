@@ -90,12 +90,26 @@ def exterior_faces(vertices: np.ndarray, particle_of_cell: np.ndarray) -> tuple[
 
 
 # Cost per step of a tet-tet candidate pair in the narrow phase: every listed pair (the pre-tests),
-# one that reaches the exact intersection, and one that touches (the overlap's integrals and
-# friction) on top; measured with `fdem bench-ranks` on the demo triaxial, at its installation
-# and late in its breakable shearing (docs/parallel.md, "Balance").
+# one that reaches the exact intersection, and on top one that touches (the overlap's integrals
+# and friction): two cells of one particle (fracture faces, pressed face to face) or of two
+# particles. Measured with `fdem bench-ranks` on the demo triaxial: the exact test at its
+# installation (nothing touching), the touching couples fitted to 8 ranks' narrow phases late in
+# its breakable shearing (docs/parallel.md, "Balance").
 PAIR_SECONDS = 1.0e-8
 EXACT_SECONDS = 7.5e-7
-TOUCH_SECONDS = 2.1e-6
+TOUCH_ONE_PARTICLE_SECONDS = 3.4e-6
+TOUCH_TWO_PARTICLES_SECONDS = 4.0e-7
+
+
+def couple_particles(driver, particle_of_cell: np.ndarray, n_cells: int) -> np.ndarray:
+    """(n_pairs, 2) the particle of each element of the driver's tet-tet couples (elements of
+    10-node cells are their 8 sub-tets); a model of its own particles' ghost elements: -1."""
+    pairs = np.asarray(driver.pairs())
+    per_cell = driver.n_elements // max(n_cells, 1)
+    out = np.full(pairs.shape, -1, dtype=np.int64)
+    real = pairs < driver.n_elements
+    out[real] = np.asarray(particle_of_cell)[pairs[real] // per_cell]
+    return out
 
 
 @dataclass(eq=False)
@@ -175,14 +189,13 @@ class ContactModel(Term):
         if part is not None and part.numbering is not None:
             raise ConfigError("contact: the work of models of some particles is not estimated (they do not migrate)")
         n = int(run.particles.n_particles)
-        d = self.driver
-        pairs, flags = np.asarray(d.pairs()), np.asarray(d.pair_work_flags())
-        cost = PAIR_SECONDS + EXACT_SECONDS * (flags & 1) + TOUCH_SECONDS * ((flags >> 1) & 1)
-        per_cell = d.n_elements // max(run.model.n_cells, 1)
-        pc = np.asarray(run.particles.particle_of_cell)
+        particle = couple_particles(self.driver, run.particles.particle_of_cell, run.model.n_cells)
+        flags = np.asarray(self.driver.pair_work_flags())
+        touch = np.where(particle[:, 0] == particle[:, 1], TOUCH_ONE_PARTICLE_SECONDS, TOUCH_TWO_PARTICLES_SECONDS)
+        cost = PAIR_SECONDS + EXACT_SECONDS * (flags & 1) + touch * ((flags >> 1) & 1)
         out = np.zeros(n)
         for side in (0, 1):
-            p = pc[pairs[:, side] // per_cell]
+            p = particle[:, side]
             mine = np.ones(len(p), dtype=bool) if part is None else part.local_owner[p] == part.rank
             out += np.bincount(p[mine], weights=0.5 * cost[mine], minlength=n)
         return out

@@ -73,7 +73,7 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
             "membrane_contact": {k: v for k, v in ms.items() if k.startswith(("couples", "touching"))},
             "ghost_nodes": int(run.contact.driver.n_ghost_nodes), "ghost_elements": int(run.contact.driver.n_ghost_elements),
             "particles": int(np.count_nonzero(part.owner == part.rank)) if part is not None else int(run.particles.n_particles),
-            "rebalanced_particles": moved}
+            "rebalanced_particles": moved, "couples_by_kind": couples_by_kind(run)}
     # a migration of every particle to the next rank (the worst case; one process: the searches
     # it makes) and the step after it, which searches
     comm.Barrier()
@@ -95,6 +95,21 @@ def measure(cfg: dict, steps: int, comm, checkpoint=None, warmup: int = 10, sear
             "steps_done": solver.steps_done, "threads": run.threads, "steps": steps, "setup_s": setup, "dt_s": run.dt,
             "n_cells": sum(r["cells"] for r in ranks), "n_particles": len(test.sample), "rank_model": test.cfg["run"]["rank_model"] if test.share is not None else "whole",
             "steps_per_s": steps / slowest, "per_rank": ranks}
+
+
+def couples_by_kind(run) -> dict:
+    """This rank's tet-tet couples at the last update, by what they ran (listed, exact test,
+    touching) and by kind: two cells of one particle (fracture faces) or of two particles."""
+    from fdem.physics.contact import couple_particles
+
+    d = run.contact.driver
+    flags = np.asarray(d.pair_work_flags())
+    p = couple_particles(d, run.particles.particle_of_cell, run.model.n_cells)
+    inside = (p[:, 0] == p[:, 1]) & (p[:, 0] >= 0)  # a ghost element (-1): another rank's particle
+    out = {}
+    for kind, sel in (("one_particle", inside), ("two_particles", ~inside)):
+        out[kind] = {"listed": int(sel.sum()), "exact": int(np.sum(sel & (flags & 1 > 0))), "touching": int(np.sum(sel & (flags & 2 > 0)))}
+    return out
 
 
 def add_parser(sub, common=None) -> None:

@@ -98,20 +98,21 @@ def test_two_ranks_give_the_positions_of_one_process_bitwise_and_its_history_wit
 def test_the_work_estimate_of_a_rebalance_counts_every_couple_once_on_any_rank_count(pressed):
     """The rebalance splits the particles by their estimated work per step
     (fdem.parallel.migration.work_weights): the bulk's tets, the CIEs, and the tet-tet couples by
-    what their last update ran (listed, exact test, touching), half to the particle of each
+    what their last update ran (listed, exact test, touching within a particle or between two), half to the particle of each
     element. In one process the totals are the counts times their costs; on 2 ranks, where a
     couple across the cut is computed by both ranks, each particle's work is still that of one
     process; and the rebalance takes the bisection of that work, not of the tets."""
     from fdem.physics import bulk, cohesive, contact
 
     one, two = pressed
-    exact, pairs, touching = one["work_counts"]
-    assert exact > touching > 100 and pairs > exact  # the pressed sample: couples of every kind
+    exact, pairs, touching, touching_inside = one["work_counts"]
+    assert exact > touching > 100 and pairs > exact and 0 < touching_inside < touching  # the pressed sample: couples of every kind
     n_cells = one["held"][0, 1]
     np.testing.assert_allclose(one["work_bulk"].sum(), bulk.CELL_SECONDS * n_cells, rtol=1e-12)
     n_cie = one["history"][-1, list(one["keys"]).index("broken_cie")] / one["history"][-1, list(one["keys"]).index("broken_fraction")]
     np.testing.assert_allclose(one["work_cohesive"].sum(), cohesive.CIE_SECONDS * n_cie, rtol=1e-9)
-    expected = contact.PAIR_SECONDS * pairs + contact.EXACT_SECONDS * exact + contact.TOUCH_SECONDS * touching
+    expected = (contact.PAIR_SECONDS * pairs + contact.EXACT_SECONDS * exact + contact.TOUCH_ONE_PARTICLE_SECONDS * touching_inside
+                + contact.TOUCH_TWO_PARTICLES_SECONDS * (touching - touching_inside))
     np.testing.assert_allclose(one["work_contact"].sum(), expected, rtol=1e-12)
     np.testing.assert_allclose(one["work_total"], one["work_bulk"] + one["work_cohesive"] + one["work_contact"], rtol=1e-12)
     for k in ("work_bulk", "work_cohesive", "work_contact", "work_total"):

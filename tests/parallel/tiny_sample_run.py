@@ -161,7 +161,10 @@ def main(out: str, mode: str, steps: int) -> None:
         st = d.stats()
         work = {f"work_{t.name}": run.sum(w) for t in run.terms if (w := t.particle_work(run)) is not None}
         work["work_total"] = migration.work_weights(run)
-        work["work_counts"] = run.sum(np.array([st["exact_tests"] - e0, st["pairs"], st["touching"]], dtype=float))
+        pc = np.asarray(run.particles.particle_of_cell)
+        el = np.asarray(d.pairs())  # one process: every couple, each element its cell (P1)
+        one_particle = np.sum((np.asarray(d.pair_work_flags()) & 2 > 0) & (pc[el[:, 0]] == pc[el[:, 1]]))
+        work["work_counts"] = run.sum(np.array([st["exact_tests"] - e0, st["pairs"], st["touching"], one_particle], dtype=float))
         if run.partition is not None:
             axes = dict(run.partition.axes)
             work["by_work"] = coordinate_bisection(migration.centroids(run), work["work_total"], run.partition.size, dict(axes))
