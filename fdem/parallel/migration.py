@@ -68,10 +68,11 @@ def rebalance(run) -> int:
     """On MPI ranks: the coordinate bisection of the particles' current centroids, weighted by
     their estimated work (work_weights: late in a breakable run the fracture faces' contact
     couples crowd where the particles break; docs/parallel.md, "Balance"), its cuts along the
-    axes of the first split; the particles whose rank it changes migrate. A migration makes the contact terms search anew, which changes the results in the
-    last bits and then more (the search schedule matters a little: docs/parallel.md,
-    "Migration"); so a one-process run searches here too (Term.resplit), and 1 and N ranks stay
-    bitwise equal. Returns how many particles moved."""
+    axes of the first split; the particles whose rank it changes migrate. A migration makes the
+    contact terms search anew, which changes the results in the last bits and then more (the
+    search schedule matters a little: docs/parallel.md, "Migration"); so a one-process run
+    searches here too (Term.resplit), and 1 and N ranks stay bitwise equal. The split itself
+    changes no result. Returns how many particles moved."""
     if run.partition is None:  # the searches a migration makes, as on MPI ranks
         for t in run.terms[1:]:
             t.resplit(run)
