@@ -28,9 +28,9 @@ from fdem.errors import ConfigError
 # The layout of the C++ archives: raised whenever a term's save/load changes (2: the contact's
 # entry-check statistics; 3: both contacts' per-couple distance bounds; 4: the contact's ghost
 # elements on MPI ranks; 5: the membrane's rank count and, on MPI ranks, the node forces its
-# ranks traded), so that an older
-# checkpoint is refused by name instead of misread.
-FORMAT = "fdem-checkpoint-5"
+# ranks traded; 6: the contact's per-pair separating axes), so that an older checkpoint is
+# refused by name instead of misread.
+FORMAT = "fdem-checkpoint-6"
 
 
 def config_digest(config_text: str) -> str:

@@ -117,7 +117,9 @@ def test_the_work_estimate_of_a_rebalance_counts_every_couple_once_on_any_rank_c
     np.testing.assert_allclose(one["work_total"], one["work_bulk"] + one["work_cohesive"] + one["work_contact"], rtol=1e-12)
     for k in ("work_bulk", "work_cohesive", "work_contact", "work_total"):
         np.testing.assert_allclose(two[k], one[k], rtol=1e-12, err_msg=k)
-    assert two["work_counts"][0] > exact  # the couples across the cut: their exact tests run on both ranks
+    # a couple across the cut runs its exact test on both ranks: never fewer than in one process
+    # (here as many: none of them touches, and the separating axes the driver holds leave them out)
+    assert two["work_counts"][0] >= exact
     np.testing.assert_array_equal(two["after_rebalance"], two["by_work"])
     assert np.any(two["by_work"] != two["by_tets"])  # the contact work moves the cut
 

@@ -76,7 +76,7 @@ def test_a_checkpoint_of_another_layout_is_refused_by_name(tmp_path):
     import h5py
     with h5py.File(path, "r+") as f:
         f.attrs["format"] = "fdem-checkpoint-1"
-    with pytest.raises(ConfigError, match="layout 'fdem-checkpoint-1' of another fdem version; this one reads 'fdem-checkpoint-5'"):
+    with pytest.raises(ConfigError, match="layout 'fdem-checkpoint-1' of another fdem version; this one reads 'fdem-checkpoint-6'"):
         checkpoint.read(path)
     with h5py.File(path, "r+") as f:
         f.attrs["format"] = "something else"

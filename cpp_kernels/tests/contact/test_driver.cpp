@@ -437,6 +437,129 @@ TEST(ContactDriver, GatheredForcesEqualAndOppositeAndConservative) {
   }
 }
 
+// Two tets (two particles) whose nearest features are crossed edges, apart along z by g: no face
+// plane separates them. The exact test runs once; then the separating axis it left behind
+// rejects the pair at every update. Pressed into contact the axis fails and the exact test
+// gives the overlap; parted again, a new axis is found.
+TEST(ContactDriver, ASeparatingAxisSkipsTheExactTestsOfAPairThatStaysApart) {
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();  // boxes overlap
+  const auto place = [&R](Cloud& cl, double g) {
+    const double pa[4][3] = {{-1, 0, 0}, {1, 0, 0}, {0, 1, -1}, {0, -1, -1}};
+    const double pb[4][3] = {{0, -1, g}, {0, 1, g}, {1, 0, g + 1}, {-1, 0, g + 1}};
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector3d ya = R * Eigen::Vector3d(pa[k][0], pa[k][1], pa[k][2]), yb = R * Eigen::Vector3d(pb[k][0], pb[k][1], pb[k][2]);
+      for (int d = 0; d < 3; ++d) {
+        cl.x[3 * k + d] = ya[d];
+        cl.x[12 + 3 * k + d] = yb[d];
+      }
+    }
+  };
+  Cloud cl;
+  Eigen::Vector3d p[4] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ()};
+  const std::int32_t va[4] = {0, 1, 2, 3}, vb[4] = {4, 5, 6, 7};
+  cl.add_tet(p, va, 0, 0b1111);
+  cl.add_tet(p, vb, 1, 0b1111);
+  place(cl, 1e-3);
+  std::vector<double> v(cl.x.size(), 0.0);
+  Driver d = cl.driver(1e6, 0.05);
+  const auto exact_now = [&cl]() {
+    Mat34 a, b;
+    for (int k = 0; k < 4; ++k)
+      for (int dd = 0; dd < 3; ++dd) {
+        a(dd, k) = cl.x[3 * k + dd];
+        b(dd, k) = cl.x[12 + 3 * k + dd];
+      }
+    return tet_tet_contact(a, b, 1e6);
+  };
+  for (int s = 0; s < 10; ++s) d.update(cl.x.data(), v.data(), 1e-4, s * 1e-4, nullptr, 0);
+  ASSERT_EQ(d.pairs().size(), 1u);
+  EXPECT_EQ(d.exact_tests(), 1u);  // the first update only
+  EXPECT_EQ(d.stats.touching, 0u);
+  EXPECT_EQ(d.penalty_energy(), 0.0);
+  place(cl, -1e-3);  // pressed 1e-3 into each other: the held axis no longer separates
+  d.update(cl.x.data(), v.data(), 1e-4, 1e-3, nullptr, 0);
+  EXPECT_EQ(d.exact_tests(), 2u);
+  EXPECT_EQ(d.stats.touching, 1u);
+  const TetPairResult r = exact_now();
+  ASSERT_TRUE(r.in_contact);
+  EXPECT_EQ(d.penalty_energy(), r.energy);
+  d.update(cl.x.data(), v.data(), 1e-4, 1.1e-3, nullptr, 0);  // in contact: the exact test every update
+  EXPECT_EQ(d.exact_tests(), 3u);
+  place(cl, 2e-3);  // parted: one exact test finds no contact and a new axis
+  for (int s = 0; s < 5; ++s) d.update(cl.x.data(), v.data(), 1e-4, 1.2e-3 + s * 1e-4, nullptr, 0);
+  EXPECT_EQ(d.exact_tests(), 4u);
+  EXPECT_EQ(d.stats.touching, 0u);
+  EXPECT_EQ(d.penalty_energy(), 0.0);
+}
+
+// A cloud of tets drifting rigidly, each its own way, so that pairs approach, touch and part,
+// through several searches: at every update the driver's touching couples, penalty energy and
+// forces equal those of the exact test run on every listed pair, although the separating axes
+// the driver holds leave most of the exact tests of pairs without contact out.
+TEST(ContactDriver, SeparatingAxesLeaveOutOnlyExactTestsThatFindNoContact) {
+  std::mt19937_64 g(5);
+  Cloud cl;
+  std::vector<Eigen::Vector3d> drift;
+  for (int k = 0; k < 300; ++k) {
+    Eigen::Vector3d p[4];
+    random_tet(g, rnd_vec(g, 0, 4.5), 1.0, p);
+    const std::int32_t vid[4] = {4 * k, 4 * k + 1, 4 * k + 2, 4 * k + 3};
+    cl.add_tet(p, vid, k, 0b1111);
+    drift.push_back(rnd_vec(g, -2e-3, 2e-3));
+  }
+  const double eps = 1e6;
+  std::vector<double> v(cl.x.size(), 0.0);
+  Driver d = cl.driver(eps, 0.05);
+  std::size_t listed = 0, touching = 0, edge_apart = 0;
+  for (int s = 0; s < 80; ++s) {
+    d.update(cl.x.data(), v.data(), 1e-4, s * 1e-4, nullptr, 0);
+    std::vector<double> f(cl.x.size(), 0.0);
+    double energy = 0.0, fmax = 0.0;
+    std::size_t n_touch = 0;
+    for (const CandidatePair& p : d.pairs()) {
+      Mat34 xa, xb;
+      for (int k = 0; k < 4; ++k)
+        for (int dd = 0; dd < 3; ++dd) {
+          xa(dd, k) = cl.x[3 * cl.cells[4 * p.i + k] + dd];
+          xb(dd, k) = cl.x[3 * cl.cells[4 * p.j + k] + dd];
+        }
+      const TetPairResult r = tet_tet_contact(xa, xb, eps);
+      if (!r.in_contact || r.degenerate) {
+        bool boxes = true;  // apart, but neither boxes nor face planes tell: the exact test would run
+        for (int dd = 0; dd < 3; ++dd) boxes = boxes && xa.row(dd).maxCoeff() > xb.row(dd).minCoeff() && xb.row(dd).maxCoeff() > xa.row(dd).minCoeff();
+        edge_apart += boxes && tet_face_separation(xa, xb) <= 0.0;
+        continue;
+      }
+      ++n_touch;
+      energy += r.energy;
+      for (int k = 0; k < 4; ++k)
+        for (int dd = 0; dd < 3; ++dd) {
+          f[3 * cl.cells[4 * p.i + k] + dd] += r.f_a(dd, k);
+          f[3 * cl.cells[4 * p.j + k] + dd] += r.f_b(dd, k);
+        }
+    }
+    for (double c : f) fmax = std::max(fmax, std::abs(c));
+    ASSERT_EQ(d.stats.touching, n_touch) << "update " << s;
+    EXPECT_NEAR(d.penalty_energy(), energy, 1e-12 * energy) << "update " << s;
+    const std::vector<double> fd = gathered(d, cl.n_nodes());
+    for (std::size_t i = 0; i < f.size(); ++i) ASSERT_NEAR(fd[i], f[i], 1e-12 * fmax) << "update " << s;
+    listed += d.pairs().size();
+    touching += n_touch;
+    for (int k = 0; k < 300; ++k)
+      for (int n = 0; n < 4; ++n)
+        for (int dd = 0; dd < 3; ++dd) cl.x[3 * (4 * k + n) + dd] += drift[static_cast<std::size_t>(k)][dd];
+  }
+  std::printf("[ measured ] drifting cloud, 80 updates, %zu searches: %zu listed pair-updates, %zu touching, %zu apart with no "
+              "separating face, %zu exact tests\n", d.stats.searches, listed, touching, edge_apart, d.exact_tests());
+  EXPECT_GT(d.stats.searches, 3u);
+  EXPECT_GT(touching, 1000u);
+  EXPECT_GT(edge_apart, 1000u);
+  // every touching couple is tested; of the pairs apart that no face plane separates, which the
+  // exact test would reject at every update, only a few (one test when it approaches)
+  EXPECT_GE(d.exact_tests(), touching);
+  EXPECT_LT(d.exact_tests() - touching, edge_apart / 5);
+}
+
 // The same candidate forces for 1 and 2 threads, bitwise (a cloud with many overlaps, friction on).
 TEST(ContactDriver, BitwiseIdenticalForOneAndTwoThreads) {
   std::mt19937_64 g(11);

@@ -767,6 +767,75 @@ TEST(ContactPotentialTet, NearDegenerateConfigurationsStayConsistent) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Separating axis (tet_separating_axis): the driver's proof that a pair stays apart.
+// ---------------------------------------------------------------------------------------------
+
+// Two tets whose nearest features are crossed edges, a gap g apart along e_z, turned so that
+// their boxes overlap: no face plane separates them (g < 1), the edge-edge axis R e_z does, by
+// exactly g; overlapping (g < 0), none does.
+TEST(ContactSeparatingAxis, CrossedEdgesAreSeparatedAlongTheirCrossProduct) {
+  const Matrix3d R = Eigen::AngleAxisd(0.7, Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  for (double g : {0.3, 1e-3, 1e-7, -1e-3, -0.3}) {
+    Mat34 a, b;
+    a << -1, 1, 0, 0,  //
+        0, 0, 1, -1,   //
+        0, 0, -1, -1;  // top edge along x at z = 0
+    b << 0, 0, 1, -1,  //
+        -1, 1, 0, 0,   //
+        g, g, g + 1, g + 1;  // bottom edge along y at z = g
+    a = R * a;
+    b = R * b;
+    for (int d = 0; d < 3; ++d) ASSERT_GT(a.row(d).maxCoeff(), b.row(d).minCoeff());  // boxes overlap
+    Vector3d n;
+    const double gap = fc::tet_separating_axis(a, b, n);
+    EXPECT_LT(fc::tet_face_separation(a, b), 0.0) << g;  // no face plane separates them
+    if (g > 0) {
+      EXPECT_NEAR(gap, g, 1e-14) << g;
+      EXPECT_NEAR((n - R * Vector3d::UnitZ()).norm(), 0.0, 1e-14);  // from a towards b
+      expect_exact_zero(fc::tet_tet_contact(a, b, 1e9));
+    } else {
+      EXPECT_LE(gap, 0.0) << g;
+      EXPECT_TRUE(fc::tet_tet_contact(a, b, 1e9).in_contact) << g;
+    }
+    Vector3d m;  // swapping the tets flips the axis, the gap stays
+    EXPECT_NEAR(fc::tet_separating_axis(b, a, m), gap, 1e-14);
+    if (g > 0) EXPECT_NEAR((m + n).norm(), 0.0, 1e-14);
+  }
+}
+
+// Random pairs near each other, overlapping or not: the axis separates exactly the pairs that do
+// not overlap (the separating axis theorem; a band of 1e-12 around touching is left out), and
+// its gap bounds the distance from below (no node of b closer to a's nodes along n than the gap).
+TEST(ContactSeparatingAxis, SeparatesExactlyThePairsWithoutOverlap) {
+  std::mt19937_64 g(2024);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), us(0.3, 1.5);
+  int apart = 0, overlapping = 0, edge_only = 0;
+  for (int t = 0; t < 4000; ++t) {
+    const Mat34 a = random_tet(g, Vector3d::Zero(), 1.0);
+    const Mat34 b = random_tet(g, 1.2 * Vector3d(u(g), u(g), u(g)), us(g));
+    Vector3d n;
+    const double gap = fc::tet_separating_axis(a, b, n);
+    if (std::abs(gap) < 1e-12) continue;
+    const fc::TetPairResult r = fc::tet_tet_contact(a, b, 1.0);
+    ASSERT_FALSE(r.degenerate);
+    EXPECT_EQ(r.in_contact, gap < 0.0) << t << " gap " << gap;
+    if (gap > 0.0) {
+      ++apart;
+      edge_only += fc::tet_face_separation(a, b) <= 0.0;
+      for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) EXPECT_GE((b.col(j) - a.col(i)).norm(), gap * (1.0 - 1e-12));
+      EXPECT_GE((n.transpose() * b).minCoeff() - (n.transpose() * a).maxCoeff(), gap * (1.0 - 1e-12));
+    } else {
+      ++overlapping;
+    }
+  }
+  std::printf("[ measured ] %d pairs apart (%d of them by an edge-edge axis only), %d overlapping\n", apart, edge_only, overlapping);
+  EXPECT_GT(apart, 500);
+  EXPECT_GT(edge_only, 100);
+  EXPECT_GT(overlapping, 500);
+}
+
+// ---------------------------------------------------------------------------------------------
 // Rigid plane (platen).
 // ---------------------------------------------------------------------------------------------
 

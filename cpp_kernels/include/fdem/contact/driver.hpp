@@ -238,6 +238,8 @@ class Driver : public core::ForceTerm {
     }
     list_pair_elems();
     separation_.clear();
+    sep_axis_.clear();  // of the old couple list: the search drops them
+    sep_state_.clear();
     dirty_ = true;
   }
  private:
@@ -469,6 +471,8 @@ class Driver : public core::ForceTerm {
     a.put(updates_since_build_);
     a.put(pairs_);
     a.put(separation_);  // the pairs' distance bounds: a resumed run skips the pairs an uninterrupted one does
+    a.put(sep_axis_);    // and their separating axes: it runs the exact tests an uninterrupted one does
+    a.put(sep_state_);
     a.put(ppairs_);
     save_states(a, fric_);
     save_states(a, pfric_);
@@ -523,6 +527,14 @@ class Driver : public core::ForceTerm {
     list_pair_elems();
     a.get(separation_);
     if (!separation_.empty() && separation_.size() != pairs_.size()) throw std::invalid_argument("contact: the checkpoint's pair bounds do not match its pairs");
+    a.get(sep_axis_);
+    a.get(sep_state_);
+    if (sep_state_.empty() && sep_axis_.empty()) {  // a migration's step: none yet, as in the saved run
+      sep_state_.assign(pairs_.size(), 0);
+      sep_axis_.assign(3 * pairs_.size(), 0.0);
+    }
+    if (sep_state_.size() != pairs_.size() || sep_axis_.size() != 3 * pairs_.size())
+      throw std::invalid_argument("contact: the checkpoint's separating axes do not match its pairs");
     a.get(ppairs_);
     load_states(a, fric_);
     load_states(a, pfric_);
@@ -716,6 +728,12 @@ class Driver : public core::ForceTerm {
   std::vector<double> q_energy_, q_spring_, q_diss_;
   std::vector<std::uint8_t> q_touch_, q_dirty_;
   std::vector<std::uint8_t> q_exact_;  // [tet pair] 1 = the last update ran its exact test (the work estimate; not state)
+  // [tet pair] A separating axis (unit, from element i towards j) found when the exact test last
+  // saw no contact; while the nodes stay apart along it by more than the plane margin the pair is
+  // rejected without the exact test, with the same result. sep_state_: 0 = none sought since it
+  // last touched or since the search, 1 = axis held, 2 = none found (not sought again until then).
+  std::vector<double> sep_axis_, old_sep_axis_;
+  std::vector<std::uint8_t> sep_state_, old_sep_state_;
   std::vector<double> p_res_, p_normal_;     // [platen pair][3], [platen pair]: force of the platen on the tet
   // Force slots: tet-tet q -> slots 8q..8q+7 (a's nodes, then b's); platen pair r -> 8 n_pairs + 4r + k.
   std::vector<double> slot_force_;
@@ -1136,6 +1154,8 @@ class Driver : public core::ForceTerm {
     old_keys_.swap(keys_);
     old_pair_kt_.swap(pair_kt_);
     old_pair_booked_.swap(pair_booked_);
+    old_sep_axis_.swap(sep_axis_);
+    old_sep_state_.swap(sep_state_);
     const ElementExclusion ex{&topo};
     const std::vector<std::int32_t> look = search_elements(x);
     pairs_ = bp_.build(x, static_cast<std::size_t>(topo.n_nodes + n_ghost_node_slots()), ghosts_ ? en_ext_.data() : topo.elem_nodes.data(), 4,
@@ -1154,6 +1174,14 @@ class Driver : public core::ForceTerm {
         fric_[q] = old_fric_[static_cast<std::size_t>(match_[q])];
         used_[static_cast<std::size_t>(match_[q])] = 1;
       }
+    sep_axis_.assign(3 * pairs_.size(), 0.0);  // the axes of the pairs still listed carry over
+    sep_state_.assign(pairs_.size(), 0);
+    for (std::size_t q = 0; q < pairs_.size(); ++q) {
+      const std::size_t o = static_cast<std::size_t>(match_[q]);
+      if (match_[q] < 0 || o >= old_sep_state_.size() || old_sep_state_[o] != 1) continue;
+      sep_state_[q] = 1;
+      for (int d = 0; d < 3; ++d) sep_axis_[3 * q + d] = old_sep_axis_[3 * o + d];
+    }
     for (std::size_t o = 0; o < old_pairs_.size(); ++o)
       if (!used_[o] && old_fric_[o].spring.squaredNorm() > 0.0) {
         // a ghost element's number of the last search may now be another's: its pair's values then
@@ -1363,6 +1391,32 @@ class Driver : public core::ForceTerm {
       if (!(a[3 + d] > b[d] && b[3 + d] > a[d])) return true;
     return false;
   }
+  /// Pair q's nodes apart along its separating axis by more than the plane margin of its elements
+  /// (a node that far outside a separating plane has barycentrics far below the touch tolerances
+  /// of tet_tet_contact, as for outside_a_face): no contact, the exact test would find none.
+  bool apart_along_axis(std::size_t q, const CandidatePair& p, const Mat34& xa, const Mat34& xb) const {
+    if (sep_state_[q] != 1) return false;
+    const double n0 = sep_axis_[3 * q], n1 = sep_axis_[3 * q + 1], n2 = sep_axis_[3 * q + 2];
+    double amax = -std::numeric_limits<double>::infinity(), bmin = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < 4; ++k) {
+      amax = std::max(amax, n0 * xa(0, k) + n1 * xa(1, k) + n2 * xa(2, k));
+      bmin = std::min(bmin, n0 * xb(0, k) + n1 * xb(1, k) + n2 * xb(2, k));
+    }
+    return bmin - amax > std::max(plane_[17 * static_cast<std::size_t>(p.i) + 16], plane_[17 * static_cast<std::size_t>(p.j) + 16]);
+  }
+  /// After an exact test without contact: the widest separating axis, kept if its gap is twice
+  /// the margin (else none is sought until the pair touches or the next search).
+  void seek_axis(std::size_t q, const CandidatePair& p, const Mat34& xa, const Mat34& xb) {
+    Eigen::Vector3d n;
+    const double gap = tet_separating_axis(xa, xb, n);
+    const double margin = std::max(plane_[17 * static_cast<std::size_t>(p.i) + 16], plane_[17 * static_cast<std::size_t>(p.j) + 16]);
+    if (!(gap > 2.0 * margin)) {
+      sep_state_[q] = 2;
+      return;
+    }
+    sep_state_[q] = 1;
+    for (int d = 0; d < 3; ++d) sep_axis_[3 * q + d] = n[d];
+  }
   /// All four nodes of y outside one face plane of element e (by more than its margin).
   bool outside_a_face(std::int32_t e, const Mat34& y) const {
     const double* pl = &plane_[17 * static_cast<std::size_t>(e)];
@@ -1430,7 +1484,7 @@ class Driver : public core::ForceTerm {
       return 0;
     }
     const Mat34 xa = gather(x, p.i), xb = gather(x, p.j);
-    if (outside_a_face(p.i, xb) || outside_a_face(p.j, xa)) {
+    if (apart_along_axis(q, p, xa, xb) || outside_a_face(p.i, xb) || outside_a_face(p.j, xa)) {
       no_contact(q, fs, kt_pair(p), slots, 24);
       if (q_exact_[q]) q_exact_[q] = 0;
       return 0;
@@ -1439,8 +1493,10 @@ class Driver : public core::ForceTerm {
     const TetPairResult r = tet_tet_contact(xa, xb, params.eps_p);
     if (!r.in_contact || r.degenerate) {
       no_contact(q, fs, kt_pair(p), slots, 24);
+      if (!r.degenerate && sep_state_[q] != 2) seek_axis(q, p, xa, xb);
       return r.degenerate ? 3 : 2;
     }
+    if (sep_state_[q]) sep_state_[q] = 0;
     Mat34 fa = r.f_a, fb = r.f_b;
     const double mu = params.mu(pair_type(p));
     double diss = 0.0, spring = 0.0;

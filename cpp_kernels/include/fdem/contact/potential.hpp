@@ -51,6 +51,47 @@ inline double tet_face_separation(const Mat34& a, const Mat34& b) {
   return best;
 }
 
+/// The separating axis of two tets with the widest gap, among the 8 face normals and the 36
+/// cross products of an edge of a with an edge of b (for convex polyhedra these axes suffice:
+/// disjoint tets have a separating one). n is a unit vector with n.x_a <= n.x_b - gap on all
+/// nodes; returns the gap (> 0: apart by that distance along n; <= 0: no separating axis, n
+/// undefined). Parallel edges and flat faces give no axis.
+inline double tet_separating_axis(const Mat34& a, const Mat34& b, Eigen::Vector3d& n) {
+  static constexpr int kEdge[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+  double best = -std::numeric_limits<double>::infinity();
+  const auto try_axis = [&](Eigen::Vector3d m) {
+    const double len = m.norm();
+    if (!(len > 0.0) || !std::isfinite(len)) return;
+    m /= len;
+    const Eigen::Vector4d pa = (m.transpose() * a).transpose(), pb = (m.transpose() * b).transpose();
+    const double up = pb.minCoeff() - pa.maxCoeff(), down = pa.minCoeff() - pb.maxCoeff();
+    if (up > best) {
+      best = up;
+      n = m;
+    }
+    if (down > best) {
+      best = down;
+      n = -m;
+    }
+  };
+  for (int side = 0; side < 2; ++side) {
+    const Mat34& y = side == 0 ? a : b;
+    for (int f = 0; f < 4; ++f)
+      try_axis((y.col((f + 2) % 4) - y.col((f + 1) % 4)).cross(y.col((f + 3) % 4) - y.col((f + 1) % 4)));
+  }
+  for (const auto& ea : kEdge) {
+    const Eigen::Vector3d u = a.col(ea[1]) - a.col(ea[0]);
+    // near-parallel edges: their cross product is round-off (no axis; a face normal covers them)
+    const double lu = u.norm();
+    for (const auto& eb : kEdge) {
+      const Eigen::Vector3d w = b.col(eb[1]) - b.col(eb[0]);
+      const Eigen::Vector3d c = u.cross(w);
+      if (c.norm() > 1e-9 * lu * w.norm()) try_axis(c);
+    }
+  }
+  return best;
+}
+
 /// Which nodal distribution of the (common) contact force field tet_tet_contact returns.
 enum class NodalDistribution {
   EnergyConsistent,  ///< f = -dU/dx exactly (default; needed by the energy balance)
