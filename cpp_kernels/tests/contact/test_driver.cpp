@@ -87,6 +87,15 @@ bool overlap(const Aabb& p, const Aabb& q) {
   return true;
 }
 
+// The node positions of a listed pair's two tets (columns: their nodes).
+void pair_nodes(const Cloud& cl, const CandidatePair& p, Mat34& xa, Mat34& xb) {
+  for (int k = 0; k < 4; ++k)
+    for (int d = 0; d < 3; ++d) {
+      xa(d, k) = cl.x[3 * cl.cells[4 * p.i + k] + d];
+      xb(d, k) = cl.x[3 * cl.cells[4 * p.j + k] + d];
+    }
+}
+
 std::vector<double> gathered(const Driver& d, std::ptrdiff_t n_nodes) {
   std::vector<double> f(3 * n_nodes, 0.0);
   d.add_forces(f.data(), 1.0);
@@ -518,11 +527,7 @@ TEST(ContactDriver, SeparatingAxesLeaveOutOnlyExactTestsThatFindNoContact) {
     std::size_t n_touch = 0;
     for (const CandidatePair& p : d.pairs()) {
       Mat34 xa, xb;
-      for (int k = 0; k < 4; ++k)
-        for (int dd = 0; dd < 3; ++dd) {
-          xa(dd, k) = cl.x[3 * cl.cells[4 * p.i + k] + dd];
-          xb(dd, k) = cl.x[3 * cl.cells[4 * p.j + k] + dd];
-        }
+      pair_nodes(cl, p, xa, xb);
       const TetPairResult r = tet_tet_contact(xa, xb, eps);
       if (!r.in_contact || r.degenerate) {
         bool boxes = true;  // apart, but neither boxes nor face planes tell: the exact test would run
@@ -713,11 +718,7 @@ TEST(ContactDriver, ElementBoundsRejectOnlyPairsWithoutContact) {
   double energy = 0.0;
   for (const CandidatePair& p : d.pairs()) {
     Mat34 xa, xb;
-    for (int k = 0; k < 4; ++k)
-      for (int dd = 0; dd < 3; ++dd) {
-        xa(dd, k) = cl.x[3 * cl.cells[4 * p.i + k] + dd];
-        xb(dd, k) = cl.x[3 * cl.cells[4 * p.j + k] + dd];
-      }
+    pair_nodes(cl, p, xa, xb);
     const TetPairResult r = tet_tet_contact(xa, xb, eps);
     if (r.in_contact && !r.degenerate) {
       ++touching;
