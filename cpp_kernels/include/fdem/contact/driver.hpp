@@ -129,6 +129,8 @@ class Driver : public core::ForceTerm {
     }
     pairs_.clear();
     separation_.clear();
+    sep_axis_.clear();  // sized with pairs_ (rebuild, merge_couples, load)
+    sep_state_.clear();
     ppairs_.clear();
     fric_.clear();
     pfric_.clear();
@@ -238,8 +240,8 @@ class Driver : public core::ForceTerm {
     }
     list_pair_elems();
     separation_.clear();
-    sep_axis_.clear();  // of the old couple list: the search drops them
-    sep_state_.clear();
+    sep_axis_.assign(3 * pairs_.size(), 0.0);  // none held: the next search seeks them anew
+    sep_state_.assign(pairs_.size(), 0);
     dirty_ = true;
   }
  private:
@@ -529,10 +531,6 @@ class Driver : public core::ForceTerm {
     if (!separation_.empty() && separation_.size() != pairs_.size()) throw std::invalid_argument("contact: the checkpoint's pair bounds do not match its pairs");
     a.get(sep_axis_);
     a.get(sep_state_);
-    if (sep_state_.empty() && sep_axis_.empty()) {  // a migration's step: none yet, as in the saved run
-      sep_state_.assign(pairs_.size(), 0);
-      sep_axis_.assign(3 * pairs_.size(), 0.0);
-    }
     if (sep_state_.size() != pairs_.size() || sep_axis_.size() != 3 * pairs_.size())
       throw std::invalid_argument("contact: the checkpoint's separating axes do not match its pairs");
     a.get(ppairs_);
@@ -1178,7 +1176,7 @@ class Driver : public core::ForceTerm {
     sep_state_.assign(pairs_.size(), 0);
     for (std::size_t q = 0; q < pairs_.size(); ++q) {
       const std::size_t o = static_cast<std::size_t>(match_[q]);
-      if (match_[q] < 0 || o >= old_sep_state_.size() || old_sep_state_[o] != 1) continue;
+      if (match_[q] < 0 || old_sep_state_[o] != 1) continue;
       sep_state_[q] = 1;
       for (int d = 0; d < 3; ++d) sep_axis_[3 * q + d] = old_sep_axis_[3 * o + d];
     }
@@ -1402,15 +1400,18 @@ class Driver : public core::ForceTerm {
       amax = std::max(amax, n0 * xa(0, k) + n1 * xa(1, k) + n2 * xa(2, k));
       bmin = std::min(bmin, n0 * xb(0, k) + n1 * xb(1, k) + n2 * xb(2, k));
     }
-    return bmin - amax > std::max(plane_[17 * static_cast<std::size_t>(p.i) + 16], plane_[17 * static_cast<std::size_t>(p.j) + 16]);
+    return bmin - amax > pair_margin(p);
+  }
+  /// The larger plane margin of the pair's two elements (element_bounds) [m].
+  double pair_margin(const CandidatePair& p) const {
+    return std::max(plane_[17 * static_cast<std::size_t>(p.i) + 16], plane_[17 * static_cast<std::size_t>(p.j) + 16]);
   }
   /// After an exact test without contact: the widest separating axis, kept if its gap is twice
   /// the margin (else none is sought until the pair touches or the next search).
   void seek_axis(std::size_t q, const CandidatePair& p, const Mat34& xa, const Mat34& xb) {
     Eigen::Vector3d n;
     const double gap = tet_separating_axis(xa, xb, n);
-    const double margin = std::max(plane_[17 * static_cast<std::size_t>(p.i) + 16], plane_[17 * static_cast<std::size_t>(p.j) + 16]);
-    if (!(gap > 2.0 * margin)) {
+    if (!(gap > 2.0 * pair_margin(p))) {
       sep_state_[q] = 2;
       return;
     }
